@@ -1,0 +1,1 @@
+"""RoadLab rig worker: real-time execution of runs on a simulated or real rig."""

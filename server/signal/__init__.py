@@ -1,0 +1,1 @@
+"""Pure road-signal numerics (no web, no database): preprocessing, harmonic fits, references."""
