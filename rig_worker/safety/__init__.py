@@ -1,0 +1,1 @@
+"""Safety supervisor: pre-flight checks of a run and runtime detectors inside the control loop."""
