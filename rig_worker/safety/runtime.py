@@ -12,13 +12,34 @@ Contract (shared by the simulated closed loop and the real-rig loop):
 
 Index constants below name the fields of the float64 `limits` and `state` vectors, so the
 same arrays pass through numba kernels and Python. A trip latches: `state[S_TRIP_CODE]`
-keeps the first cause with its time, actuator and value. Fade trips ramp the reference to
-`hold_m` over `limits[L_FADE_S]` with a smooth (C^3) ramp while control stays closed; null
-trips set the valve command to 0 V at once (hydraulic lock), used where the feedback or the
-position can no longer be trusted.
+keeps the first cause with its time, actuator, channel and value. Fade trips ramp the
+reference to `hold_m` over `limits[L_FADE_S]` with a smooth (C^3) ramp while control stays
+closed (the ramp starts on the next tick's `shape_reference`); null trips set the valve
+command to 0 V in the same tick (hydraulic lock), used where the feedback or the position
+can no longer be trusted. A null cause that appears while a fade is running escalates the
+fade to a null at once and is recorded as the escalation (`S_ESC_*`).
+
+Detectors, per actuator (0 front, 1 rear), in the order they are evaluated:
+
+| code | detector | reaction |
+|---|---|---|
+| `S_REQUEST` set from outside: operator abort, stop signal (SIGTERM), lease lost | request | fade |
+| `S_REQUEST = TRIP_LINK_WATCHDOG`, or no fresh link frame for `L_LINK_TIMEOUT_S` | link watchdog | null |
+| any of x, p_A, p_B not finite | feedback NaN | null |
+| x outside [-L_X_RANGE_M, stroke + L_X_RANGE_M] or p outside the transducer's range | feedback out of range | null |
+| x outside [L_X_MIN_M, L_X_MAX_M] | position limit | null |
+| x bit-identical for L_STUCK_S while |v_ref| >= L_STUCK_V_M_S | feedback stuck | null |
+| command not finite | command invalid | null |
+| |x_ref - x| > L_FOLLOW_M | following error | fade |
+| max(p_A, p_B) > L_P_MAX_PA | pressure limit | fade |
+| |u| >= L_U_SAT_V continuously for L_SAT_MAX_S | command saturation | fade |
+
+Software limits never replace the rig's hardware interlocks, pressure relief and e-stop.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -35,6 +56,8 @@ TRIP_FEEDBACK_RANGE = 7
 TRIP_OPERATOR_ABORT = 8
 TRIP_STOP_SIGNAL = 9
 TRIP_LINK_WATCHDOG = 10
+TRIP_LEASE_LOST = 11  # the worker lost its lease on the run: stop driving (fade), upload nothing
+TRIP_COMMAND_INVALID = 12  # the controller produced a non-finite command
 
 TRIP_NAMES = {
     TRIP_NONE: "none",
@@ -48,13 +71,38 @@ TRIP_NAMES = {
     TRIP_OPERATOR_ABORT: "operator_abort",
     TRIP_STOP_SIGNAL: "stop_signal",
     TRIP_LINK_WATCHDOG: "link_watchdog",
+    TRIP_LEASE_LOST: "lease_lost",
+    TRIP_COMMAND_INVALID: "command_invalid",
 }
+
+# codes whose reaction is a fade (all others null the valve)
+FADE_TRIPS = frozenset(
+    {
+        TRIP_FOLLOWING_ERROR,
+        TRIP_PRESSURE_LIMIT,
+        TRIP_COMMAND_SATURATION,
+        TRIP_OPERATOR_ABORT,
+        TRIP_STOP_SIGNAL,
+        TRIP_LEASE_LOST,
+    }
+)
+# codes that may be put in state[S_REQUEST] from outside the loop
+REQUEST_CODES = frozenset({TRIP_OPERATOR_ABORT, TRIP_STOP_SIGNAL, TRIP_LEASE_LOST, TRIP_LINK_WATCHDOG})
 
 # ---- modes ------------------------------------------------------------------------------------
 MODE_RUN = 0
 MODE_FADING = 1
 MODE_NULLED = 2  # valve at null; the loop ends
 MODE_FADED = 3  # fade finished; the loop ends
+
+# ---- channels (which signal a trip value belongs to) -------------------------------------------
+CH_NONE = -1
+CH_POSITION = 0  # x [m]
+CH_P_A = 1  # chamber A pressure [Pa]
+CH_P_B = 2  # chamber B pressure [Pa]
+CH_COMMAND = 3  # valve command [V]
+CH_ERROR = 4  # following error x_ref - x [m]
+CH_DURATION = 5  # a duration [s]
 
 # ---- limits vector ------------------------------------------------------------------------------
 L_X_MIN_M = 0  # lowest allowed measured position [m] (actuator coordinate, 0 = retracted end)
@@ -67,27 +115,45 @@ L_FADE_S = 6  # fade-out duration after a fade trip [s]
 L_STUCK_S = 7  # feedback identical for this long while the reference moves = stuck [s]
 L_X_RANGE_M = 8  # sensor range: readings outside [-range, stroke + range] are insane [m]
 L_STROKE_M = 9  # stroke [m]
-L_SIZE = 10
+L_P_SENSOR_MAX_PA = 10  # pressure transducer full scale; readings outside [-5 %, 105 %] FS are insane [Pa]
+L_STUCK_V_M_S = 11  # the reference "moves" when |v_ref| >= this [m/s]
+L_LINK_TIMEOUT_S = 12  # link watchdog: no fresh frame for this long trips (<= 0 disables) [s]
+L_SIZE = 13
 
 # ---- state vector -------------------------------------------------------------------------------
 S_MODE = 0
 S_TRIP_CODE = 1
 S_TRIP_ACTUATOR = 2  # 0 front, 1 rear, -1 both / not actuator specific
 S_TRIP_T = 3  # time of the trip [s]
-S_TRIP_VALUE = 4  # the offending value (SI)
+S_TRIP_VALUE = 4  # the offending value (SI, see S_TRIP_CHANNEL)
 S_FADE_T0 = 5  # time the fade started [s]
-S_REQUEST = 6  # set from outside the loop: TRIP_OPERATOR_ABORT or TRIP_STOP_SIGNAL
+S_REQUEST = 6  # set from outside the loop: one of REQUEST_CODES
 S_SAT_T0 = 7  # 2 entries: start of current saturation per actuator [s], -1 if none
 S_LAST_X = 9  # 2 entries: last measured position [m]
-S_STUCK_T0 = 11  # 2 entries: time feedback last changed [s]
-S_SIZE = 13
+S_STUCK_T0 = 11  # 2 entries: time feedback last changed (or the reference stood still) [s]
+S_LINK_T = 13  # time of the last fresh link frame [s]; < 0: no link (simulated rig), watchdog off
+S_TRIP_CHANNEL = 14  # CH_* of S_TRIP_VALUE
+S_ESC_CODE = 15  # a null cause that escalated a running fade (0 = none)
+S_ESC_ACTUATOR = 16
+S_ESC_T = 17
+S_ESC_VALUE = 18
+S_ESC_CHANNEL = 19
+S_SIZE = 20
+
+PRESSURE_SENSOR_LOW_FRACTION = -0.05  # readings below -5 % of full scale are insane
+PRESSURE_SENSOR_HIGH_FRACTION = 1.05  # readings above 105 % of full scale are insane
 
 
 def new_state() -> np.ndarray:
+    """A fresh supervisor state (S_SIZE,) in MODE_RUN with no trip latched."""
     state = np.zeros(S_SIZE)
     state[S_TRIP_ACTUATOR] = -1.0
+    state[S_TRIP_CHANNEL] = CH_NONE
+    state[S_ESC_ACTUATOR] = -1.0
+    state[S_ESC_CHANNEL] = CH_NONE
     state[S_SAT_T0 : S_SAT_T0 + 2] = -1.0
     state[S_LAST_X : S_LAST_X + 2] = np.nan
+    state[S_LINK_T] = -1.0
     return state
 
 
@@ -102,7 +168,40 @@ def make_limits(
     fade_s: float = 0.5,
     stuck_s: float = 0.2,
     sensor_range_m: float = 0.01,
+    pressure_sensor_max_pa: float = 250e5,
+    stuck_velocity_m_s: float = 0.002,
+    link_timeout_s: float = 0.0,
 ) -> np.ndarray:
+    """Build the limits vector (L_SIZE,); raises ValueError with the reason on nonsense values.
+
+    Defaults: a 250 bar pressure transducer [RIG-DEFAULTS], a +/-10 V valve counted as
+    saturated from 9.9 V, 0.25 s of continuous saturation allowed, 0.5 s fade, stuck after
+    0.2 s of bit-identical position while the reference moves faster than 2 mm/s (1 um
+    sensor resolution: a live sensor changes many counts in that time).
+    """
+    positive = {
+        "stroke_m": stroke_m,
+        "following_error_m": following_error_m,
+        "pressure_max_pa": pressure_max_pa,
+        "u_sat_v": u_sat_v,
+        "saturation_max_s": saturation_max_s,
+        "fade_s": fade_s,
+        "stuck_s": stuck_s,
+        "pressure_sensor_max_pa": pressure_sensor_max_pa,
+        "stuck_velocity_m_s": stuck_velocity_m_s,
+    }
+    for name, value in positive.items():
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    for name, value in {
+        "margin_m": margin_m,
+        "sensor_range_m": sensor_range_m,
+        "link_timeout_s": link_timeout_s,
+    }.items():
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    if 2.0 * margin_m >= stroke_m:
+        raise ValueError(f"margin_m {margin_m} leaves no usable stroke of {stroke_m} m")
     lim = np.zeros(L_SIZE)
     lim[L_X_MIN_M] = margin_m
     lim[L_X_MAX_M] = stroke_m - margin_m
@@ -114,6 +213,9 @@ def make_limits(
     lim[L_STUCK_S] = stuck_s
     lim[L_X_RANGE_M] = sensor_range_m
     lim[L_STROKE_M] = stroke_m
+    lim[L_P_SENSOR_MAX_PA] = pressure_sensor_max_pa
+    lim[L_STUCK_V_M_S] = stuck_velocity_m_s
+    lim[L_LINK_TIMEOUT_S] = link_timeout_s
     return lim
 
 
@@ -136,13 +238,24 @@ def _fade_gain(s: float) -> tuple[float, float, float, float]:
 
 
 @njit(cache=True)
-def _latch(state: np.ndarray, code: int, actuator: int, t: float, value: float, fade: bool) -> None:
+def _latch(
+    state: np.ndarray, code: int, actuator: int, t: float, value: float, fade: bool, channel: int
+) -> None:
+    """Latch the first trip; a later null cause during a running fade escalates it to a null."""
     if state[S_TRIP_CODE] != TRIP_NONE:
+        if not fade and state[S_MODE] == MODE_FADING:
+            state[S_MODE] = MODE_NULLED
+            state[S_ESC_CODE] = code
+            state[S_ESC_ACTUATOR] = actuator
+            state[S_ESC_T] = t
+            state[S_ESC_VALUE] = value
+            state[S_ESC_CHANNEL] = channel
         return
     state[S_TRIP_CODE] = code
     state[S_TRIP_ACTUATOR] = actuator
     state[S_TRIP_T] = t
     state[S_TRIP_VALUE] = value
+    state[S_TRIP_CHANNEL] = channel
     if fade:
         state[S_MODE] = MODE_FADING
         state[S_FADE_T0] = t
@@ -151,7 +264,9 @@ def _latch(state: np.ndarray, code: int, actuator: int, t: float, value: float, 
 
 
 @njit(cache=True)
-def shape_reference(state: np.ndarray, limits: np.ndarray, t: float, hold_m: np.ndarray, ref: np.ndarray) -> None:
+def shape_reference(
+    state: np.ndarray, limits: np.ndarray, t: float, hold_m: np.ndarray, ref: np.ndarray
+) -> None:
     """Fade `ref` (2, 4) in place towards the hold positions `hold_m` (2,) during a fade trip."""
     if state[S_MODE] != MODE_FADING:
         return
@@ -172,22 +287,90 @@ def shape_reference(state: np.ndarray, limits: np.ndarray, t: float, hold_m: np.
 
 
 @njit(cache=True)
+def _check_feedback(
+    state: np.ndarray, limits: np.ndarray, t: float, i: int, ref: np.ndarray, meas: np.ndarray
+) -> None:
+    """Feedback sanity, position limits and the stuck detector for actuator i (all null trips)."""
+    x = meas[i, 0]
+    for c in range(3):
+        if not np.isfinite(meas[i, c]):
+            _latch(state, TRIP_FEEDBACK_NAN, i, t, meas[i, c], False, c)
+            state[S_STUCK_T0 + i] = t
+            return
+    x_range = limits[L_X_RANGE_M]
+    if x < -x_range or x > limits[L_STROKE_M] + x_range:
+        _latch(state, TRIP_FEEDBACK_RANGE, i, t, x, False, CH_POSITION)
+    else:
+        p_lo = PRESSURE_SENSOR_LOW_FRACTION * limits[L_P_SENSOR_MAX_PA]
+        p_hi = PRESSURE_SENSOR_HIGH_FRACTION * limits[L_P_SENSOR_MAX_PA]
+        for c in range(1, 3):
+            p = meas[i, c]
+            if p < p_lo or p > p_hi:
+                _latch(state, TRIP_FEEDBACK_RANGE, i, t, p, False, c)
+                break
+        if x < limits[L_X_MIN_M] or x > limits[L_X_MAX_M]:
+            _latch(state, TRIP_POSITION_LIMIT, i, t, x, False, CH_POSITION)
+    # stuck: bit-identical reading while the (shaped) reference moves
+    if x == state[S_LAST_X + i] and abs(ref[i, 1]) >= limits[L_STUCK_V_M_S]:
+        if t - state[S_STUCK_T0 + i] >= limits[L_STUCK_S]:
+            _latch(state, TRIP_FEEDBACK_STUCK, i, t, x, False, CH_POSITION)
+    else:
+        state[S_STUCK_T0 + i] = t
+    state[S_LAST_X + i] = x
+
+
+@njit(cache=True)
+def _check_tracking(
+    state: np.ndarray, limits: np.ndarray, t: float, i: int, ref: np.ndarray, meas: np.ndarray, u: np.ndarray
+) -> None:
+    """Command validity, following error, pressure limit and saturation duration for actuator i."""
+    if not np.isfinite(u[i]):
+        _latch(state, TRIP_COMMAND_INVALID, i, t, u[i], False, CH_COMMAND)
+        return
+    x = meas[i, 0]
+    if np.isfinite(x):
+        e = ref[i, 0] - x
+        if abs(e) > limits[L_FOLLOW_M]:
+            _latch(state, TRIP_FOLLOWING_ERROR, i, t, e, True, CH_ERROR)
+    p_a, p_b = meas[i, 1], meas[i, 2]
+    if p_a > limits[L_P_MAX_PA]:
+        _latch(state, TRIP_PRESSURE_LIMIT, i, t, p_a, True, CH_P_A)
+    elif p_b > limits[L_P_MAX_PA]:
+        _latch(state, TRIP_PRESSURE_LIMIT, i, t, p_b, True, CH_P_B)
+    if abs(u[i]) >= limits[L_U_SAT_V]:
+        if state[S_SAT_T0 + i] < 0.0:
+            state[S_SAT_T0 + i] = t
+        elif t - state[S_SAT_T0 + i] >= limits[L_SAT_MAX_S]:
+            _latch(state, TRIP_COMMAND_SATURATION, i, t, t - state[S_SAT_T0 + i], True, CH_DURATION)
+    else:
+        state[S_SAT_T0 + i] = -1.0
+
+
+@njit(cache=True)
 def check_and_limit(
     state: np.ndarray, limits: np.ndarray, t: float, ref: np.ndarray, meas: np.ndarray, u: np.ndarray
 ) -> int:
     """Run every detector on this tick; latch the first trip; null `u` (2,) in place if needed.
 
+    state : (S_SIZE,) supervisor state, updated in place
+    limits : (L_SIZE,) limits vector from `make_limits`
+    t : tick time [s]
+    ref : (2, 4) the reference used this tick (after `shape_reference`) [m, m/s, m/s^2, m/s^3]
+    meas : (2, 3) measured x [m], p_A [Pa], p_B [Pa] per actuator
+    u : (2,) controller output [V], set to 0 V in place when the supervisor nulls the valves
+
     Returns the latched trip code (0 while none).
     """
     request = int(state[S_REQUEST])
     if request != TRIP_NONE:
-        _latch(state, request, -1, t, 0.0, True)
+        _latch(state, request, -1, t, 0.0, request != TRIP_LINK_WATCHDOG, CH_NONE)
+    timeout = limits[L_LINK_TIMEOUT_S]
+    if timeout > 0.0 and state[S_LINK_T] >= 0.0 and t - state[S_LINK_T] > timeout:
+        _latch(state, TRIP_LINK_WATCHDOG, -1, t, t - state[S_LINK_T], False, CH_DURATION)
     for i in range(2):
-        x = meas[i, 0]
-        if not (np.isfinite(x) and np.isfinite(meas[i, 1]) and np.isfinite(meas[i, 2])):
-            _latch(state, TRIP_FEEDBACK_NAN, i, t, x, False)
-        elif x < limits[L_X_MIN_M] or x > limits[L_X_MAX_M]:
-            _latch(state, TRIP_POSITION_LIMIT, i, t, x, False)
+        _check_feedback(state, limits, t, i, ref, meas)
+    for i in range(2):
+        _check_tracking(state, limits, t, i, ref, meas, u)
     if state[S_MODE] == MODE_NULLED or state[S_MODE] == MODE_FADED:
         u[0] = 0.0
         u[1] = 0.0
