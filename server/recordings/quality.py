@@ -1,0 +1,272 @@
+"""Data-quality checks for parsed recordings: time base regularity, gaps, duplicates, clipping, flat runs, DC offset.
+
+Pure NumPy, no I/O. The readers call :func:`analyse_time` to decide whether a time column
+is uniform (then only the rate is kept) or irregular (then the timestamps are kept and the
+recording is flagged), and :func:`assess_quality` to build the summary stored with the
+recording.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from server.recordings.readers.types import ParsedChannel
+
+# Tunables (all dimensionless unless stated)
+UNIFORM_RESIDUAL_FRACTION = 0.25  # timestamps within 1/4 sample of a uniform grid count as uniform
+GAP_FACTOR = 1.5  # a step longer than 1.5 x the median step is a gap
+CLIP_MIN_RUN = 3  # samples in a row exactly at the channel's max (or min) = clipped segment
+FLAT_MIN_RUN = 16  # samples in a row with the identical value = flat segment (stuck sensor, hold, padding)
+FLAT_MIN_DURATION_S = 0.05  # ... and lasting at least this long [s]
+DC_OFFSET_RATIO = 0.5  # |mean| / std above this flags a DC offset (e.g. gravity not removed)
+MAX_LISTED = 20  # at most this many gaps / segments are listed individually
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A step in the timestamps longer than GAP_FACTOR x the median step."""
+
+    start_s: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A run of samples: ``kind`` is ``clip_high``, ``clip_low`` or ``flat``."""
+
+    kind: str
+    start_s: float
+    n_samples: int
+
+
+@dataclass(frozen=True)
+class TimeQuality:
+    """Regularity of one time base.
+
+    ``residual_max_s`` is the largest distance of a timestamp from the uniform grid through
+    the first and last timestamp; ``jitter_std_s`` the standard deviation of the steps.
+    For a channel given only by a sample rate everything is exact (``uniform=True``, zeros).
+    """
+
+    uniform: bool
+    sample_rate_hz: float
+    start_s: float
+    dt_median_s: float
+    dt_min_s: float
+    dt_max_s: float
+    jitter_std_s: float
+    residual_max_s: float
+    n_gaps: int
+    gaps: tuple[Gap, ...]
+    n_duplicate_timestamps: int
+
+
+@dataclass(frozen=True)
+class ChannelQuality:
+    name: str
+    unit_known: bool
+    time: TimeQuality
+    n_duplicate_rows: int
+    clipped_samples: int
+    flat_samples: int
+    segments: tuple[Segment, ...]
+    mean: float
+    std: float
+    dc_offset_ratio: float
+    flags: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class QualitySummary:
+    """What is wrong (or fine) with a recording. ``flags`` is the union of the channel flags.
+
+    Flags: ``irregular_time``, ``gaps``, ``duplicate_timestamps``, ``duplicate_rows``,
+    ``clipping``, ``flat_segments``, ``dc_offset``, ``unknown_unit``, ``resampled``,
+    ``padding_stripped``.
+    """
+
+    uniform: bool
+    flags: tuple[str, ...]
+    channels: tuple[ChannelQuality, ...]
+    notes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def with_extra(self, *, flags: tuple[str, ...] = (), notes: tuple[str, ...] = ()) -> QualitySummary:
+        merged = tuple(dict.fromkeys(self.flags + flags))
+        return QualitySummary(
+            uniform=self.uniform, flags=merged, channels=self.channels, notes=self.notes + notes
+        )
+
+
+def uniform_time_quality(sample_rate_hz: float, start_s: float = 0.0) -> TimeQuality:
+    dt = 1.0 / sample_rate_hz
+    return TimeQuality(True, sample_rate_hz, start_s, dt, dt, dt, 0.0, 0.0, 0, (), 0)
+
+
+def analyse_time(time_s: np.ndarray) -> TimeQuality:
+    """Judge a time base.
+
+    Parameters
+    ----------
+    time_s : (N,) float, seconds, non-decreasing, N >= 2 (readers reject decreasing time).
+
+    Returns
+    -------
+    TimeQuality; ``uniform`` is True when there are no gaps, no duplicated timestamps and
+    every timestamp lies within UNIFORM_RESIDUAL_FRACTION of a step from the uniform grid
+    through the end points (printed timestamps rounded to ms at 256 Hz still count as uniform).
+    ``sample_rate_hz`` is (N-1)/(t_last-t_first) when uniform, else 1/median step.
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    n = t.size
+    if n < 2:
+        raise ValueError("need at least two timestamps")
+    dt = np.diff(t)
+    positive = dt[dt > 0]
+    if positive.size == 0:
+        raise ValueError("all timestamps are equal")
+    dt_median = float(np.median(positive))
+    n_dup = int(np.count_nonzero(dt == 0))
+    gap_idx = np.flatnonzero(dt > GAP_FACTOR * dt_median)
+    gaps = tuple(Gap(float(t[i]), float(dt[i])) for i in gap_idx[:MAX_LISTED])
+    span = float(t[-1] - t[0])
+    dt_mean = span / (n - 1)
+    residual = t - (t[0] + dt_mean * np.arange(n))
+    residual_max = float(np.max(np.abs(residual)))
+    uniform = n_dup == 0 and gap_idx.size == 0 and residual_max <= UNIFORM_RESIDUAL_FRACTION * dt_mean
+    rate = 1.0 / dt_mean if uniform else 1.0 / dt_median
+    if abs(rate - round(rate)) < 1e-9 * rate:
+        rate = float(round(rate))  # 99.99999999998576 Hz from float timestamps is 100 Hz
+    return TimeQuality(
+        uniform=bool(uniform),
+        sample_rate_hz=float(rate),
+        start_s=float(t[0]),
+        dt_median_s=dt_median,
+        dt_min_s=float(dt.min()),
+        dt_max_s=float(dt.max()),
+        jitter_std_s=float(np.std(dt)),
+        residual_max_s=residual_max,
+        n_gaps=int(gap_idx.size),
+        gaps=gaps,
+        n_duplicate_timestamps=n_dup,
+    )
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start indices and lengths of the runs of True in a boolean (N,) array."""
+    padded = np.concatenate(([0], mask.astype(np.int8), [0]))
+    edges = np.diff(padded)
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1)
+    return starts, ends - starts
+
+
+def _time_at(channel: ParsedChannel, index: int) -> float:
+    if channel.time_s is not None:
+        return float(channel.time_s[index])
+    return channel.start_s + index / channel.sample_rate_hz
+
+
+def _segments(channel: ParsedChannel) -> tuple[list[Segment], int, int]:
+    x = channel.samples
+    if x.size < 2:
+        return [], 0, 0
+    found: list[tuple[int, Segment]] = []
+    clipped = 0
+    hi, lo = float(x.max()), float(x.min())
+    if hi > lo:
+        for kind, value in (("clip_high", hi), ("clip_low", lo)):
+            starts, lengths = _runs(x == value)
+            keep = lengths >= CLIP_MIN_RUN
+            clipped += int(lengths[keep].sum())
+            found += [
+                (int(s), Segment(kind, _time_at(channel, int(s)), int(n)))
+                for s, n in zip(starts[keep], lengths[keep], strict=True)
+            ]
+    same = x[1:] == x[:-1]
+    starts, lengths = _runs(same)
+    lengths = lengths + 1  # k equal steps = k + 1 equal samples
+    min_run = max(FLAT_MIN_RUN, int(np.ceil(FLAT_MIN_DURATION_S * channel.sample_rate_hz)))
+    not_extreme = (x[starts] != hi) & (x[starts] != lo) if hi > lo else np.ones(starts.size, bool)
+    keep = (lengths >= min_run) & not_extreme
+    flat = int(lengths[keep].sum())
+    found += [
+        (int(s), Segment("flat", _time_at(channel, int(s)), int(n)))
+        for s, n in zip(starts[keep], lengths[keep], strict=True)
+    ]
+    found.sort(key=lambda item: item[0])
+    return [seg for _, seg in found[:MAX_LISTED]], clipped, flat
+
+
+def channel_quality(channel: ParsedChannel, time_quality: TimeQuality | None = None) -> ChannelQuality:
+    """Quality of one channel (samples in SI; ``time_quality`` may be shared between channels)."""
+    if time_quality is None:
+        time_quality = (
+            analyse_time(channel.time_s)
+            if channel.time_s is not None
+            else uniform_time_quality(channel.sample_rate_hz, channel.start_s)
+        )
+    x = channel.samples
+    mean = float(np.mean(x)) if x.size else 0.0
+    std = float(np.std(x)) if x.size else 0.0
+    ratio = abs(mean) / std if std > 0 else (0.0 if mean == 0 else float("inf"))
+    dup_rows = 0
+    if channel.time_s is not None and x.size > 1:
+        dup_rows = int(np.count_nonzero((np.diff(channel.time_s) == 0) & (x[1:] == x[:-1])))
+    segments, clipped, flat = _segments(channel)
+    flags: list[str] = []
+    if not time_quality.uniform:
+        flags.append("irregular_time")
+    if time_quality.n_gaps:
+        flags.append("gaps")
+    if time_quality.n_duplicate_timestamps:
+        flags.append("duplicate_timestamps")
+    if dup_rows:
+        flags.append("duplicate_rows")
+    if clipped:
+        flags.append("clipping")
+    if flat:
+        flags.append("flat_segments")
+    if ratio > DC_OFFSET_RATIO:
+        flags.append("dc_offset")
+    if not channel.unit_known:
+        flags.append("unknown_unit")
+    return ChannelQuality(
+        name=channel.name,
+        unit_known=channel.unit_known,
+        time=time_quality,
+        n_duplicate_rows=dup_rows,
+        clipped_samples=clipped,
+        flat_samples=flat,
+        segments=tuple(segments),
+        mean=mean,
+        std=std,
+        dc_offset_ratio=float(min(ratio, 1e300)),
+        flags=tuple(flags),
+    )
+
+
+def assess_quality(
+    channels: list[ParsedChannel], notes: tuple[str, ...] = (), flags: tuple[str, ...] = ()
+) -> QualitySummary:
+    """Summary over all channels; channels sharing one time array are analysed once."""
+    cache: dict[int, TimeQuality] = {}
+    out = []
+    for ch in channels:
+        tq = None
+        if ch.time_s is not None:
+            key = id(ch.time_s)
+            if key not in cache:
+                cache[key] = analyse_time(ch.time_s)
+            tq = cache[key]
+        out.append(channel_quality(ch, tq))
+    all_flags = tuple(dict.fromkeys([f for c in out for f in c.flags] + list(flags)))
+    return QualitySummary(
+        uniform=all(c.time.uniform for c in out), flags=all_flags, channels=tuple(out), notes=notes
+    )

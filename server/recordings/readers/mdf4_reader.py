@@ -1,0 +1,93 @@
+"""ASAM MDF reader (.mf4) via asammdf: every numeric, one-dimensional, non-master channel with conversions applied."""
+
+from __future__ import annotations
+
+import warnings
+from typing import IO, Any
+
+import numpy as np
+
+from server.errors import BadInput
+from server.recordings.readers.common import check_time, make_channel, unique_names
+from server.recordings.readers.types import ParsedChannel
+
+_MASTER_TYPES = (2, 3)  # cn_type: master / virtual master
+
+
+def read_mdf(fh: IO[bytes]) -> tuple[list[ParsedChannel], dict[str, Any]]:
+    """Parse an MDF file; channels keep their own time base (groups may differ in rate).
+
+    Non-numeric channels (text, byte arrays, structures, value-to-text conversions) are left
+    out and listed in ``metadata["skipped_channels"]`` with the reason.
+    """
+    try:
+        from asammdf import MDF
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            mdf = MDF(fh)
+    except BadInput:
+        raise
+    except Exception as exc:  # asammdf raises many types on corrupt input
+        raise BadInput(f"not a readable MDF file: {exc.__class__.__name__}: {exc}") from None
+    try:
+        return _channels(mdf)
+    finally:
+        mdf.close()
+
+
+def _channels(mdf: Any) -> tuple[list[ParsedChannel], dict[str, Any]]:
+    found: list[tuple[str, str, np.ndarray, np.ndarray, int]] = []
+    skipped: list[dict[str, Any]] = []
+    for gi, group in enumerate(mdf.groups):
+        for ci, ch in enumerate(group.channels):
+            if ch.channel_type in _MASTER_TYPES:
+                continue
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    sig = mdf.get(group=gi, index=ci)
+            except Exception as exc:
+                skipped.append(
+                    {"name": ch.name, "group": gi, "reason": f"unreadable: {exc.__class__.__name__}"}
+                )
+                continue
+            samples = np.asarray(sig.samples)
+            if samples.dtype.kind not in "biuf" or samples.ndim != 1:
+                skipped.append(
+                    {
+                        "name": ch.name,
+                        "group": gi,
+                        "reason": f"not numeric 1-D ({samples.dtype}, ndim {samples.ndim})",
+                    }
+                )
+                continue
+            if samples.size < 2:
+                skipped.append({"name": ch.name, "group": gi, "reason": f"{samples.size} sample(s)"})
+                continue
+            found.append(
+                (
+                    ch.name,
+                    sig.unit or "",
+                    samples.astype(np.float64),
+                    np.asarray(sig.timestamps, np.float64),
+                    gi,
+                )
+            )
+    if not found:
+        raise BadInput("MDF file has no numeric channels with at least two samples")
+    names = unique_names([f[0] for f in found])
+    channels = []
+    for name, (_, unit, samples, t, _gi) in zip(names, found, strict=True):
+        check_time(t)
+        channels.append(make_channel(name, unit, samples, time_s=t))
+    meta: dict[str, Any] = {
+        "mdf_version": str(mdf.version),
+        "groups": len(mdf.groups),
+        "skipped_channels": skipped,
+        "channel_groups": {n: f[4] for n, f in zip(names, found, strict=True)},
+    }
+    start = getattr(mdf.header, "start_time", None)
+    if start is not None:
+        meta["start_time"] = start.isoformat()
+    return channels, meta
