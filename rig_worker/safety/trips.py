@@ -106,7 +106,8 @@ def _record(
     return {
         "code": code,
         "name": rt.TRIP_NAMES.get(code, f"code_{code}"),
-        "actuator": actuator,
+        "actuator": actuator_idx if actuator_idx in ACTUATOR_NAMES else None,
+        "actuator_name": actuator,
         "t_s": t_s,
         "value": value if math.isfinite(value) else None,
         "unit": _CHANNEL_UNITS.get(channel),
@@ -117,7 +118,11 @@ def _record(
 
 
 def trip_record(state: np.ndarray, limits: np.ndarray | None = None) -> dict[str, Any] | None:
-    """The latched trip as a dict (code, name, actuator, t_s, value, unit, message), None if none.
+    """The latched trip as a dict, None if none.
+
+    Keys: code, name (runtime.TRIP_NAMES), actuator (0 front, 1 rear, None: not actuator
+    specific), actuator_name ("front"/"rear"/None), t_s [s], value (SI, None if not finite),
+    unit, channel, reaction ("fade"/"null"), message (one plain sentence for the operator).
 
     `limits` (optional) lets the message quote the threshold that was crossed.
     """

@@ -1,0 +1,128 @@
+"""`roadlab worker`: run a rig worker that registers a rig, claims runs and executes them.
+
+    roadlab worker --server URL --rig sim|udp://HOST:PORT [--rig-name NAME]
+                   [--viser-port 8080] [--viser-host 127.0.0.1] [--no-viser] [--real-time]
+
+SIGTERM or Ctrl-C: the run in flight fades out, is uploaded as `aborted`, and the worker
+exits 0. Simulated runs execute as fast as the simulator allows unless `--real-time`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from typing import Any
+
+from server.cli import CliError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--server", required=True, help="base URL of the RoadLab server, e.g. http://127.0.0.1:8000"
+    )
+    parser.add_argument(
+        "--rig", required=True, help="'sim' (in-process simulated rig) or udp://HOST:PORT (physical rig)"
+    )
+    parser.add_argument(
+        "--rig-name", default=None, help="rig to serve (default sim-1 for --rig sim; required for udp)"
+    )
+    parser.add_argument("--viser-port", type=int, default=8080, help="live view port (default %(default)s)")
+    parser.add_argument(
+        "--viser-host", default="127.0.0.1", help="live view bind address (default %(default)s)"
+    )
+    parser.add_argument("--no-viser", action="store_true", help="do not serve the live view")
+    parser.add_argument(
+        "--real-time",
+        action="store_true",
+        help="pace simulated runs to the wall clock (default: as fast as possible)",
+    )
+    parser.add_argument(
+        "--max-runs", type=int, default=None, help="exit after this many runs (default: serve forever)"
+    )
+    parser.add_argument(
+        "--chunk-s", type=float, default=0.1, help="simulated time per loop chunk [s] (default 0.1)"
+    )
+    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+
+
+def _validate(args: argparse.Namespace) -> tuple[str, str | None, str]:
+    from rig_worker.backends.base import parse_rig_url
+
+    if not args.server.startswith(("http://", "https://")):
+        raise CliError(f"--server must be an http(s) URL, got {args.server!r}")
+    try:
+        kind, address = parse_rig_url(args.rig)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    name = args.rig_name or ("sim-1" if kind == "sim" else None)
+    if not name:
+        raise CliError("--rig-name is required for a udp rig (it must exist on the server)")
+    if not 1 <= args.viser_port <= 65535:
+        raise CliError(f"--viser-port must be in 1..65535, got {args.viser_port}")
+    if args.max_runs is not None and args.max_runs < 1:
+        raise CliError("--max-runs must be at least 1")
+    if not 0.001 <= args.chunk_s <= 1.0:
+        raise CliError("--chunk-s must be between 0.001 and 1 s")
+    return kind, address, name
+
+
+def _backend(kind: str, address: str | None) -> Any:
+    if kind == "sim":
+        from rig_worker.backends.sim import SimRigBackend
+
+        return SimRigBackend()
+    from rig_worker.backends.udp import UdpRigBackend
+
+    assert address is not None
+    raise CliError(
+        f"{UdpRigBackend(address).describe()}: the UDP rig link is not implemented yet (later issue)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    kind, address, name = _validate(args)
+    logging.basicConfig(
+        level=getattr(logging, args.log_level),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    from rig_worker.client import WorkerClient
+    from rig_worker.worker import Worker, WorkerConfig
+    from server import __version__
+
+    backend = _backend(kind, address)
+    backend.warm_up()
+    live_view = None
+    if not args.no_viser:
+        from rig_worker.live_view import LiveView
+
+        try:
+            live_view = LiveView.start(host=args.viser_host, port=args.viser_port)
+        except OSError as exc:
+            raise CliError(f"live view cannot bind {args.viser_host}:{args.viser_port}: {exc}") from None
+    client = WorkerClient(args.server)
+    config = WorkerConfig(
+        rig_name=name,
+        rig_kind=kind,
+        real_time=args.real_time,
+        chunk_s=args.chunk_s,
+        max_runs=args.max_runs,
+        software_version=f"roadlab {__version__}",
+    )
+    worker = Worker(config, backend, client, live_view=live_view)
+    if live_view is not None:
+        live_view.on_abort = worker.request_abort
+
+    def _on_signal(signum: int, _frame: Any) -> None:
+        worker.request_stop(f"signal {signal.Signals(signum).name}")
+
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    try:
+        return worker.run()
+    finally:
+        client.close()
+        if live_view is not None:
+            live_view.stop()
