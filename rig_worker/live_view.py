@@ -9,6 +9,7 @@ Binds 127.0.0.1 unless told otherwise.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 from collections.abc import Callable
@@ -92,10 +93,8 @@ class LiveView:
         self._stop.set()
         self._wake.set()
         self._thread.join(timeout=2.0)
-        try:
+        with contextlib.suppress(Exception):  # already down
             self.server.stop()
-        except Exception:  # already down
-            pass
 
     # ---- GUI --------------------------------------------------------------------------------
     def _build_gui(self) -> _Handles:

@@ -101,6 +101,7 @@ class RigSession(abc.ABC):
 
     def close(self) -> None:
         """Leave the rig safe (valves at null) and release resources."""
+        return None
 
 
 class RigBackend(abc.ABC):
@@ -114,6 +115,7 @@ class RigBackend(abc.ABC):
 
     def warm_up(self) -> None:
         """Compile or connect ahead of the first claim (so a claimed run is not held by a JIT)."""
+        return None
 
     def describe(self) -> str:
         return self.kind

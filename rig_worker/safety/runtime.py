@@ -140,6 +140,7 @@ S_ESC_VALUE = 18
 S_ESC_CHANNEL = 19
 S_SIZE = 20
 
+T_EPS_S = 1e-9  # durations are compared with this slack: tick times carry rounding error [s]
 PRESSURE_SENSOR_LOW_FRACTION = -0.05  # readings below -5 % of full scale are insane
 PRESSURE_SENSOR_HIGH_FRACTION = 1.05  # readings above 105 % of full scale are insane
 
@@ -312,7 +313,7 @@ def _check_feedback(
             _latch(state, TRIP_POSITION_LIMIT, i, t, x, False, CH_POSITION)
     # stuck: bit-identical reading while the (shaped) reference moves
     if x == state[S_LAST_X + i] and abs(ref[i, 1]) >= limits[L_STUCK_V_M_S]:
-        if t - state[S_STUCK_T0 + i] >= limits[L_STUCK_S]:
+        if t - state[S_STUCK_T0 + i] >= limits[L_STUCK_S] - T_EPS_S:
             _latch(state, TRIP_FEEDBACK_STUCK, i, t, x, False, CH_POSITION)
     else:
         state[S_STUCK_T0 + i] = t
@@ -340,7 +341,7 @@ def _check_tracking(
     if abs(u[i]) >= limits[L_U_SAT_V]:
         if state[S_SAT_T0 + i] < 0.0:
             state[S_SAT_T0 + i] = t
-        elif t - state[S_SAT_T0 + i] >= limits[L_SAT_MAX_S]:
+        elif t - state[S_SAT_T0 + i] >= limits[L_SAT_MAX_S] - T_EPS_S:
             _latch(state, TRIP_COMMAND_SATURATION, i, t, t - state[S_SAT_T0 + i], True, CH_DURATION)
     else:
         state[S_SAT_T0 + i] = -1.0
