@@ -1,0 +1,633 @@
+"""Rig-safe front/rear displacement references: mid-stroke, scaling, limit checks, C^3 fades, sampling.
+
+A reference follows two *sources* (anything with `displacement(t, order)` for order 0..3:
+`HarmonicSeries`, the segmented harmonic model, `SampledDisplacement`). For actuator i
+(0 front, 1 rear) at reference time tau in [0, D]:
+
+    y_i(tau) = source_i.displacement(t_begin + tau - delay_i)          (delay_rear = wheelbase / speed)
+    q_i(tau) = g(tau) * (y_i(tau) - mean_i)                            (g: fade-in * fade-out, C^3)
+    x_i(tau) = mid_stroke + scale * q_i(tau)
+
+v, a and jerk follow by the product (Leibniz) rule from the sources' analytic derivatives
+and the ramp's, so all four signals are exact derivatives of one another and continuous.
+g and its first three derivatives vanish at tau = 0 and tau = D: a run starts and ends at
+mid-stroke at rest, and outside [0, D] the reference holds mid-stroke exactly.
+
+Everything after the sources is linear in `scale`, so the limits (stroke with margin,
+velocity, acceleration) give upper bounds on the scale. Peaks are taken on a dense grid
+(default 2 kHz) plus a Taylor bound for what lies between grid points (|f''| dt^2 / 8 at an
+interior extremum), so the continuous reference, sampled at any rate, stays within them.
+A reference that would exceed a limit is scaled down only where the options allow it;
+otherwise it is refused with `BadInput` naming the limit, the value and the remedy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from server.errors import BadInput
+from server.signal.envelope import RigEnvelope
+from server.signal.harmonic import HarmonicSeries
+
+ACTUATORS = ("front", "rear")
+DEFAULT_FADE_S = 1.0  # fade-in and fade-out duration [s]
+DEFAULT_CHECK_RATE_HZ = 2000.0  # grid on which limits are checked [Hz]
+DEFAULT_LOOP_RATE_HZ = 1000.0  # sampling rate for workers [Hz] (paper: 1 kHz)
+MAX_SAMPLE_RATE_HZ = 100_000.0
+_CHUNK = 16_384  # evaluation chunk (bounds memory for harmonic sums: chunk x K)
+_SCALE_SAFETY = 1.0 - 1e-9  # scaling to a limit lands just inside it
+_BINOMIAL = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1))
+
+
+@runtime_checkable
+class DisplacementSource(Protocol):
+    """Anything giving d^order x / dt^order [m, m/s, m/s^2, m/s^3] at times t [s], order 0..3."""
+
+    def displacement(self, t: ArrayLike, order: int = 0) -> NDArray[np.float64]: ...
+
+
+@dataclass(frozen=True)
+class ActuatorSource:
+    """What one actuator follows: `source` evaluated at (t - delay_s), trusted on `domain_s`.
+
+    domain_s : (t_lo, t_hi) in source time where the source represents data (a fit window,
+        the span of samples); None = everywhere. Defaults to `source.domain_s` if it has one.
+    """
+
+    source: DisplacementSource
+    delay_s: float = 0.0
+    domain_s: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.delay_s):
+            raise BadInput(f"delay_s must be finite, got {self.delay_s!r}")
+        if self.domain_s is None and getattr(self.source, "domain_s", None) is not None:
+            lo, hi = self.source.domain_s  # type: ignore[attr-defined]
+            object.__setattr__(self, "domain_s", (float(lo), float(hi)))
+
+    def window_s(self) -> tuple[float, float] | None:
+        """Front-source times at which this actuator's source stays inside its domain."""
+        if self.domain_s is None:
+            return None
+        return self.domain_s[0] + self.delay_s, self.domain_s[1] + self.delay_s
+
+
+def delayed_pair(
+    source: DisplacementSource, delay_s: float, domain_s: tuple[float, float] | None = None
+) -> tuple[ActuatorSource, ActuatorSource]:
+    """Front follows `source`; rear follows the same source `delay_s` later (paper: 100 ms)."""
+    if not (math.isfinite(delay_s) and delay_s >= 0):
+        raise BadInput(f"rear delay must be >= 0 s, got {delay_s!r}")
+    return ActuatorSource(source, 0.0, domain_s), ActuatorSource(source, delay_s, domain_s)
+
+
+def channel_pair(
+    front: DisplacementSource,
+    rear: DisplacementSource,
+    front_domain_s: tuple[float, float] | None = None,
+    rear_domain_s: tuple[float, float] | None = None,
+) -> tuple[ActuatorSource, ActuatorSource]:
+    """Front and rear from two channels on a common time base (no extra delay)."""
+    return ActuatorSource(front, 0.0, front_domain_s), ActuatorSource(rear, 0.0, rear_domain_s)
+
+
+@dataclass(frozen=True)
+class ShapingOptions:
+    """How to make a reference rig-safe.
+
+    scale : amplitude factor applied before the limits [1] (ignored when target_peak_m is set)
+    target_peak_m : scale so the larger peak |x - mid| of the two actuators is this [m]
+    scale_to_fit : scale down to fit the stroke (with margin) instead of refusing
+    scale_to_velocity : scale down to the velocity limit instead of refusing
+    scale_to_acceleration : scale down to the acceleration limit instead of refusing
+    fade_s : fade-in and fade-out duration [s], > 0
+    start_s, end_s : window in front-source time [s]; default: all the sources' domains allow
+    check_rate_hz : grid for the limit checks [Hz]
+    """
+
+    scale: float = 1.0
+    target_peak_m: float | None = None
+    scale_to_fit: bool = False
+    scale_to_velocity: bool = False
+    scale_to_acceleration: bool = False
+    fade_s: float = DEFAULT_FADE_S
+    start_s: float | None = None
+    end_s: float | None = None
+    check_rate_hz: float = DEFAULT_CHECK_RATE_HZ
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.scale) and self.scale > 0):
+            raise BadInput(f"scale must be > 0, got {self.scale!r}")
+        if self.target_peak_m is not None and not (
+            math.isfinite(self.target_peak_m) and self.target_peak_m > 0
+        ):
+            raise BadInput(f"target_peak_m must be > 0 m, got {self.target_peak_m!r}")
+        if not (math.isfinite(self.fade_s) and self.fade_s > 0):
+            raise BadInput(f"fade_s must be > 0 s (a run must fade in and out), got {self.fade_s!r}")
+        if not (math.isfinite(self.check_rate_hz) and 100.0 <= self.check_rate_hz <= MAX_SAMPLE_RATE_HZ):
+            raise BadInput(
+                f"check_rate_hz must be in [100, {MAX_SAMPLE_RATE_HZ:g}] Hz, got {self.check_rate_hz!r}"
+            )
+        for name in ("start_s", "end_s"):
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(v):
+                raise BadInput(f"{name} must be finite, got {v!r}")
+
+
+@dataclass(frozen=True)
+class ReferenceUsage:
+    """How much of the rig envelope a reference uses. Per-actuator values are (front, rear)."""
+
+    duration_s: float
+    fade_s: float
+    scale: float
+    scale_limited_by: str | None  # None | "target_peak" | "stroke" | "velocity" | "acceleration"
+    rear_delay_s: float  # rear delay relative to the front [s]
+    stroke_m: float
+    margin_m: float
+    mid_stroke_m: float
+    x_min_m: tuple[float, float]
+    x_max_m: tuple[float, float]
+    excursion_m: tuple[float, float]  # peak |x - mid|
+    excursion_available_m: float
+    excursion_pct: float  # of the available excursion, larger actuator
+    peak_velocity_m_s: tuple[float, float]
+    max_velocity_m_s: float
+    velocity_pct: float
+    peak_acceleration_m_s2: tuple[float, float]
+    max_acceleration_m_s2: float
+    acceleration_pct: float
+    peak_jerk_m_s3: tuple[float, float]
+    check_rate_hz: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ReferenceUsage:
+        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()})  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class ReferenceSamples:
+    """A reference sampled at a loop rate.
+
+    t_s : (N,) s, reference time (0 = start of the fade-in)
+    x_m, v_m_s, a_m_s2, j_m_s3 : (N, 2) position [m, actuator coordinate], velocity, acceleration,
+        jerk; columns front, rear
+    """
+
+    t_s: NDArray[np.float64]
+    x_m: NDArray[np.float64]
+    v_m_s: NDArray[np.float64]
+    a_m_s2: NDArray[np.float64]
+    j_m_s3: NDArray[np.float64]
+
+    FIELDS = ("t_s", "x_m", "v_m_s", "a_m_s2", "j_m_s3")
+
+    @property
+    def rate_hz(self) -> float:
+        return float(1.0 / np.median(np.diff(self.t_s))) if self.t_s.size > 1 else math.nan
+
+    def per_tick(self) -> NDArray[np.float64]:
+        """(N, 2, 4): per tick and actuator x, v, a, jerk (the safety runtime's `ref` layout)."""
+        return np.stack([self.x_m, self.v_m_s, self.a_m_s2, self.j_m_s3], axis=-1)
+
+    def to_npz_bytes(self) -> bytes:
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, **{name: getattr(self, name) for name in self.FIELDS})
+        return buf.getvalue()
+
+    @classmethod
+    def from_npz_bytes(cls, data: bytes) -> ReferenceSamples:
+        import io
+
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            return cls(**{name: np.asarray(z[name], dtype=float) for name in cls.FIELDS})
+
+
+# ---- ramps and the product rule ------------------------------------------------------------------
+
+
+def smooth_ramp(s: ArrayLike) -> NDArray[np.float64]:
+    """(4, N): the degree-7 smootherstep S(s) (0 at s <= 0, 1 at s >= 1) and dS/ds, d2S/ds2, d3S/ds3.
+
+    S = 35 s^4 - 84 s^5 + 70 s^6 - 20 s^7: its first three derivatives vanish at both ends
+    (C^3), the same ramp the safety runtime fades with (1 - S there).
+    """
+    u = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    s2 = u * u
+    s3 = s2 * u
+    s4 = s3 * u
+    return np.stack(
+        [
+            35 * s4 - 84 * s4 * u + 70 * s4 * s2 - 20 * s4 * s3,
+            140 * s3 - 420 * s4 + 420 * s4 * u - 140 * s4 * s2,
+            420 * s2 - 1680 * s3 + 2100 * s4 - 840 * s4 * u,
+            840 * u - 5040 * s2 + 8400 * s3 - 4200 * s4,
+        ]
+    )
+
+
+def product_rule(f: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Derivatives 0..3 of f*g from those of f and g, each (4, ...): Leibniz' rule."""
+    out = np.empty(np.broadcast_shapes(f.shape, g.shape))
+    for n, coeffs in enumerate(_BINOMIAL):
+        out[n] = sum(c * f[k] * g[n - k] for k, c in enumerate(coeffs))
+    return out
+
+
+def fade_envelope(tau: ArrayLike, duration_s: float, fade_s: float) -> NDArray[np.float64]:
+    """(4, N): g(tau) = S(tau / F) * S((D - tau) / F) and its first three derivatives in tau (1/s^n).
+
+    g = 0 (with all derivatives) outside [0, D]; g = 1 between the fades.
+    """
+    tt = np.asarray(tau, dtype=float)
+    powers = (1.0 / fade_s) ** np.arange(4)
+    g_in = smooth_ramp(tt / fade_s) * powers[:, None]
+    g_out = smooth_ramp((duration_s - tt) / fade_s) * (powers * (-1.0) ** np.arange(4))[:, None]
+    return product_rule(g_in, g_out)
+
+
+# ---- source evaluation ---------------------------------------------------------------------------
+
+
+def source_derivatives(source: DisplacementSource, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(4, N): displacement and its first three time derivatives of `source` at times t (s)."""
+    if isinstance(source, HarmonicSeries):
+        return _harmonic_derivatives(source, t)
+    out = np.stack(
+        [np.asarray(source.displacement(t, order), dtype=float).reshape(t.shape) for order in range(4)]
+    )
+    if not np.all(np.isfinite(out)):
+        raise BadInput("the displacement source gives non-finite values in the reference window")
+    return out
+
+
+def _harmonic_derivatives(series: HarmonicSeries, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """All four orders from one cos/sin evaluation (HarmonicSeries.displacement would do four)."""
+    if series.k == 0:
+        return np.zeros((4, t.size))
+    w = 2.0 * np.pi * series.frequencies_hz
+    phase = np.outer(t - series.t0_s, w)
+    c, s = np.cos(phase), np.sin(phase)
+    # x = sum p cos + r sin with p = -A / w^2, r = -B / w^2; each derivative maps (p, r) -> (r w, -p w).
+    p, r = -series.cos / w**2, -series.sin / w**2
+    out = np.empty((4, t.size))
+    for n in range(4):
+        out[n] = c @ p + s @ r
+        p, r = r * w, -p * w
+    return out
+
+
+# ---- the shaped reference ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ShapedReference:
+    """A rig-safe reference; deterministic from its sources and these stored parameters.
+
+    t_begin_s : front-source time at reference time 0 [s]
+    duration_s : D, from the start of the fade-in to the end of the fade-out [s]
+    offset_m : (2,) mean removed from each actuator's source [m]
+    scale : amplitude factor applied [1]
+    usage : the envelope usage found when it was shaped (None if rebuilt without it)
+    """
+
+    front: ActuatorSource
+    rear: ActuatorSource
+    envelope: RigEnvelope
+    t_begin_s: float
+    duration_s: float
+    offset_m: tuple[float, float]
+    scale: float
+    fade_s: float
+    usage: ReferenceUsage | None = field(default=None, compare=False)
+
+    @property
+    def actuators(self) -> tuple[ActuatorSource, ActuatorSource]:
+        return self.front, self.rear
+
+    def evaluate(self, tau: ArrayLike) -> NDArray[np.float64]:
+        """(4, N, 2): x [m], v [m/s], a [m/s^2], jerk [m/s^3] per actuator at reference times tau [s]."""
+        tt = np.atleast_1d(np.asarray(tau, dtype=float))
+        out = np.empty((4, tt.size, 2))
+        for lo in range(0, tt.size, _CHUNK):
+            sl = slice(lo, lo + _CHUNK)
+            q = self._shaped_deviation(tt[sl])
+            out[:, sl, :] = self.scale * q
+        out[0] += self.envelope.mid_stroke_m
+        return out
+
+    def _shaped_deviation(self, tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(4, n, 2): q = g * (y - mean) and derivatives, at scale 1."""
+        g = fade_envelope(tau, self.duration_s, self.fade_s)
+        inside = np.clip(tau, 0.0, self.duration_s)  # g = 0 outside: keep the sources in their windows
+        q = np.empty((4, tau.size, 2))
+        for i, act in enumerate(self.actuators):
+            y = source_derivatives(act.source, self.t_begin_s + inside - act.delay_s)
+            y[0] -= self.offset_m[i]
+            q[:, :, i] = product_rule(g, y)
+        return q
+
+    def sample(
+        self, rate_hz: float = DEFAULT_LOOP_RATE_HZ, start_s: float | None = None, end_s: float | None = None
+    ) -> ReferenceSamples:
+        """Samples at t_k = k / rate_hz, from start_s (default 0) to end_s (default: the first tick at or
+        after D, so the last sample is at mid-stroke at rest). Chunks with the same rate line up exactly.
+        """
+        if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_SAMPLE_RATE_HZ):
+            raise BadInput(f"rate must be in (0, {MAX_SAMPLE_RATE_HZ:g}] Hz, got {rate_hz!r}")
+        last = math.ceil(self.duration_s * rate_hz - 1e-9)
+        k0 = 0 if start_s is None else math.ceil(start_s * rate_hz - 1e-9)
+        k1 = last if end_s is None else math.floor(end_s * rate_hz + 1e-9)
+        k0, k1 = max(k0, 0), min(k1, last)
+        if k1 < k0:
+            raise BadInput(
+                f"no samples between start {start_s!r} s and end {end_s!r} s (reference lasts {self.duration_s:.6g} s)"
+            )
+        t = np.arange(k0, k1 + 1) / rate_hz
+        v = self.evaluate(t)
+        return ReferenceSamples(t_s=t, x_m=v[0], v_m_s=v[1], a_m_s2=v[2], j_m_s3=v[3])
+
+    def parameters(self) -> dict[str, Any]:
+        """What to store (with the sources and the envelope) to rebuild exactly this reference."""
+        return {
+            "t_begin_s": self.t_begin_s,
+            "duration_s": self.duration_s,
+            "offset_m": list(self.offset_m),
+            "scale": self.scale,
+            "fade_s": self.fade_s,
+            "delay_s": [self.front.delay_s, self.rear.delay_s],
+        }
+
+    @classmethod
+    def rebuild(
+        cls,
+        front: ActuatorSource,
+        rear: ActuatorSource,
+        envelope: RigEnvelope,
+        parameters: dict[str, Any],
+        usage: ReferenceUsage | None = None,
+    ) -> ShapedReference:
+        """The inverse of `parameters()` (the actuators' delays come from `front`/`rear`)."""
+        return cls(
+            front=front,
+            rear=rear,
+            envelope=envelope,
+            t_begin_s=float(parameters["t_begin_s"]),
+            duration_s=float(parameters["duration_s"]),
+            offset_m=(float(parameters["offset_m"][0]), float(parameters["offset_m"][1])),
+            scale=float(parameters["scale"]),
+            fade_s=float(parameters["fade_s"]),
+            usage=usage,
+        )
+
+
+# ---- shaping ---------------------------------------------------------------------------------------
+
+
+def _window(front: ActuatorSource, rear: ActuatorSource, options: ShapingOptions) -> tuple[float, float]:
+    lo, hi = -math.inf, math.inf
+    for act in (front, rear):
+        w = act.window_s()
+        if w is not None:
+            lo, hi = max(lo, w[0]), min(hi, w[1])
+    start = lo if options.start_s is None else options.start_s
+    end = hi if options.end_s is None else options.end_s
+    if not (math.isfinite(start) and math.isfinite(end)):
+        raise BadInput("the reference needs a window: give start_s and end_s (the sources have no domain)")
+    tol = 1e-9
+    if start < lo - tol or end > hi + tol:
+        raise BadInput(
+            f"window [{start:.6g}, {end:.6g}] s lies outside what the sources cover with the rear delay: "
+            f"[{lo:.6g}, {hi:.6g}] s"
+        )
+    if end - start < 2 * options.fade_s:
+        raise BadInput(
+            f"the reference window is {end - start:.6g} s, shorter than fade-in plus fade-out "
+            f"(2 x {options.fade_s:g} s); shorten the fades or use a longer window"
+        )
+    return start, end
+
+
+@dataclass(frozen=True)
+class _Peaks:
+    """Peaks of q (scale 1) on the grid with the between-sample Taylor bound added (per actuator)."""
+
+    q_hi: NDArray[np.float64]  # (2,) max q + bound
+    q_lo: NDArray[np.float64]  # (2,) min q - bound
+    abs_peak: NDArray[np.float64]  # (4, 2) max |q^(n)| (+ bound for n < 3)
+
+
+def _grid_peaks(ref: ShapedReference, rate_hz: float) -> _Peaks:
+    n = max(2, math.ceil(ref.duration_s * rate_hz) + 1)
+    tau = np.linspace(0.0, ref.duration_s, n)
+    dt = tau[1] - tau[0]
+    hi = np.full(2, -np.inf)
+    lo = np.full(2, np.inf)
+    peak = np.zeros((4, 2))
+    snap = np.zeros(2)  # max |d jerk / dt|, from differences of the grid jerk
+    prev_j: NDArray[np.float64] | None = None
+    for start in range(0, n, _CHUNK):
+        q = ref._shaped_deviation(tau[start : start + _CHUNK])
+        hi = np.maximum(hi, q[0].max(axis=0))
+        lo = np.minimum(lo, q[0].min(axis=0))
+        peak = np.maximum(peak, np.abs(q).max(axis=1))
+        j = q[3] if prev_j is None else np.vstack([prev_j, q[3]])
+        if j.shape[0] > 1:
+            snap = np.maximum(snap, np.abs(np.diff(j, axis=0)).max(axis=0) / dt)
+        prev_j = q[3][-1:]
+    if not (np.all(np.isfinite(peak)) and np.all(np.isfinite(hi))):
+        raise BadInput("the reference is not finite in its window")
+    # Between grid points an extremum exceeds the nearest sample by at most max|f''| dt^2 / 8.
+    # f'' of x, v, a is a, jerk, snap; the snap estimate is doubled for safety.
+    c = dt**2 / 8.0
+    bound = np.stack([peak[2] * c, peak[3] * c, 2.0 * snap * c, np.zeros(2)])
+    return _Peaks(q_hi=hi + bound[0], q_lo=lo - bound[0], abs_peak=peak + bound)
+
+
+def _mean_offsets(
+    front: ActuatorSource, rear: ActuatorSource, t_begin: float, duration: float, rate_hz: float
+) -> tuple[float, float]:
+    n = max(2, math.ceil(duration * rate_hz) + 1)
+    tau = np.linspace(0.0, duration, n)
+    means = []
+    for act in (front, rear):
+        if isinstance(act.source, HarmonicSeries):
+            means.append(_harmonic_mean(act.source, t_begin - act.delay_s, t_begin - act.delay_s + duration))
+            continue
+        total = 0.0
+        for lo in range(0, n, _CHUNK):
+            seg = tau[lo : lo + _CHUNK + 1]  # overlap one point so the trapezoids join
+            y = _order0(act.source, t_begin + seg - act.delay_s)
+            total += float(np.sum((y[1:] + y[:-1]) * np.diff(seg)) / 2.0)
+        means.append(total / duration)
+    return means[0], means[1]
+
+
+def _harmonic_mean(series: HarmonicSeries, a: float, b: float) -> float:
+    """Exact mean of the series' displacement over [a, b] (s): each harmonic integrates to a harmonic."""
+    if series.k == 0:
+        return 0.0
+    w = 2.0 * np.pi * series.frequencies_hz
+    pa, pb = w * (a - series.t0_s), w * (b - series.t0_s)
+    int_cos = (np.sin(pb) - np.sin(pa)) / w
+    int_sin = (np.cos(pa) - np.cos(pb)) / w
+    return float(-(series.cos @ (int_cos / w**2) + series.sin @ (int_sin / w**2)) / (b - a))
+
+
+def _order0(source: DisplacementSource, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    y = np.asarray(source.displacement(t, 0), dtype=float).reshape(t.shape)
+    if not np.all(np.isfinite(y)):
+        raise BadInput("the displacement source gives non-finite values in the reference window")
+    return y
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+
+
+def shape_reference(
+    front: ActuatorSource,
+    rear: ActuatorSource,
+    envelope: RigEnvelope | None = None,
+    options: ShapingOptions | None = None,
+) -> ShapedReference:
+    """Make a rig-safe reference from the front and rear sources, or refuse with the reason (BadInput).
+
+    See the module docstring for the construction; `options` decides what may be scaled.
+    """
+    env = envelope or RigEnvelope()
+    opt = options or ShapingOptions()
+    start, end = _window(front, rear, opt)
+    duration = end - start
+    offsets = _mean_offsets(front, rear, start, duration, opt.check_rate_hz)
+    unit = ShapedReference(front, rear, env, start, duration, offsets, 1.0, opt.fade_s)
+    peaks = _grid_peaks(unit, opt.check_rate_hz)
+
+    mid = env.mid_stroke_m
+    q_hi, q_lo = float(peaks.q_hi.max()), float(peaks.q_lo.min())
+    excursion = max(q_hi, -q_lo, 0.0)
+    limits: dict[str, float] = {
+        "stroke": min(
+            (env.x_max_m - mid) / q_hi if q_hi > 0 else math.inf,
+            (mid - env.x_min_m) / -q_lo if q_lo < 0 else math.inf,
+        ),
+        "velocity": env.max_velocity_m_s / peaks.abs_peak[1].max()
+        if peaks.abs_peak[1].max() > 0
+        else math.inf,
+        "acceleration": (
+            env.max_acceleration_m_s2 / peaks.abs_peak[2].max() if peaks.abs_peak[2].max() > 0 else math.inf
+        ),
+    }
+    allowed = {
+        "stroke": opt.scale_to_fit,
+        "velocity": opt.scale_to_velocity,
+        "acceleration": opt.scale_to_acceleration,
+    }
+
+    limited_by: str | None = None
+    if opt.target_peak_m is not None:
+        if excursion <= 0:
+            raise BadInput("the reference is flat: it cannot be scaled to a target peak")
+        scale = opt.target_peak_m / excursion
+        limited_by = "target_peak"
+    else:
+        scale = opt.scale
+
+    refusals = []
+    for name, s_max in limits.items():
+        if scale <= s_max:
+            continue
+        if allowed[name]:
+            continue
+        refusals.append(_refusal(name, scale, peaks, env))
+    if refusals:
+        raise BadInput("; ".join(refusals))
+    for name, s_max in limits.items():
+        if scale > s_max:
+            scale = s_max * _SCALE_SAFETY
+            limited_by = name
+
+    scale = float(scale)
+    shaped = ShapedReference(front, rear, env, start, duration, offsets, scale, opt.fade_s)
+    usage = _usage(shaped, peaks, limited_by, opt.check_rate_hz)
+    return ShapedReference(front, rear, env, start, duration, offsets, scale, opt.fade_s, usage)
+
+
+def _refusal(name: str, scale: float, peaks: _Peaks, env: RigEnvelope) -> str:
+    mid = env.mid_stroke_m
+    if name == "stroke":
+        i_hi, i_lo = int(np.argmax(peaks.q_hi)), int(np.argmin(peaks.q_lo))
+        over_hi = mid + scale * peaks.q_hi[i_hi] - env.x_max_m
+        over_lo = env.x_min_m - (mid + scale * peaks.q_lo[i_lo])
+        i = i_hi if over_hi >= over_lo else i_lo
+        exc = scale * max(peaks.q_hi[i], -peaks.q_lo[i])
+        return (
+            f"peak excursion {_fmt(exc)} m ({ACTUATORS[i]}) leaves the stroke: {_fmt(mid)} m +/- that exceeds "
+            f"[{_fmt(env.x_min_m)}, {_fmt(env.x_max_m)}] m (stroke {_fmt(env.stroke_m)} m, margin {_fmt(env.margin_m)} m) "
+            f"at scale {scale:.3g}; allow scaling (scale_to_fit) or lower the amplitude"
+        )
+    order, limit, unit, flag = {
+        "velocity": (1, env.max_velocity_m_s, "m/s", "scale_to_velocity"),
+        "acceleration": (2, env.max_acceleration_m_s2, "m/s^2", "scale_to_acceleration"),
+    }[name]
+    i = int(np.argmax(peaks.abs_peak[order]))
+    value = scale * peaks.abs_peak[order, i]
+    return (
+        f"peak {name} {_fmt(value)} {unit} ({ACTUATORS[i]}) exceeds the {_fmt(limit)} {unit} limit at scale "
+        f"{scale:.3g}; allow scaling ({flag}) or lower the amplitude"
+    )
+
+
+def _usage(ref: ShapedReference, peaks: _Peaks, limited_by: str | None, rate_hz: float) -> ReferenceUsage:
+    env, s = ref.envelope, float(ref.scale)
+    mid = env.mid_stroke_m
+    exc = s * np.maximum(peaks.q_hi, -peaks.q_lo)
+    pair = lambda a: (float(a[0]), float(a[1]))  # noqa: E731
+    avail = env.excursion_available_m
+    return ReferenceUsage(
+        duration_s=ref.duration_s,
+        fade_s=ref.fade_s,
+        scale=s,
+        scale_limited_by=limited_by,
+        rear_delay_s=ref.rear.delay_s - ref.front.delay_s,
+        stroke_m=env.stroke_m,
+        margin_m=env.margin_m,
+        mid_stroke_m=mid,
+        x_min_m=pair(mid + s * peaks.q_lo),
+        x_max_m=pair(mid + s * peaks.q_hi),
+        excursion_m=pair(exc),
+        excursion_available_m=avail,
+        excursion_pct=100.0 * float(exc.max()) / avail,
+        peak_velocity_m_s=pair(s * peaks.abs_peak[1]),
+        max_velocity_m_s=env.max_velocity_m_s,
+        velocity_pct=100.0 * s * float(peaks.abs_peak[1].max()) / env.max_velocity_m_s,
+        peak_acceleration_m_s2=pair(s * peaks.abs_peak[2]),
+        max_acceleration_m_s2=env.max_acceleration_m_s2,
+        acceleration_pct=100.0 * s * float(peaks.abs_peak[2].max()) / env.max_acceleration_m_s2,
+        peak_jerk_m_s3=pair(s * peaks.abs_peak[3]),
+        check_rate_hz=rate_hz,
+    )
+
+
+def reference_from_table(
+    table: Any,
+    envelope: RigEnvelope | None = None,
+    options: ShapingOptions | None = None,
+    bandwidth_hz: float | None = None,
+) -> ShapedReference:
+    """Shape a reference from a `DisplacementTable` (e.g. `read_displacement_csv(bytes)`): x_front, x_rear."""
+    from server.signal.sampled_displacement import DEFAULT_BANDWIDTH_HZ
+
+    f, r = table.sources(bandwidth_hz or DEFAULT_BANDWIDTH_HZ)
+    front, rear = channel_pair(f, r)
+    return shape_reference(front, rear, envelope, options)
