@@ -1,0 +1,1 @@
+"""References: rig-safe front/rear displacement references made from fits or uploaded samples."""
