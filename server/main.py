@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
@@ -25,8 +27,17 @@ def health(session: SessionDep) -> dict[str, str]:
     return {"status": "ok", "version": __version__, "database": session.get_bind().dialect.name}
 
 
+@asynccontextmanager
+async def _lifespan(_app: FastAPI) -> AsyncIterator[None]:
+    from server.runs.reaper import background_reaper  # interrupts runs whose lease expired
+
+    async with background_reaper():
+        yield
+
+
 def create_app() -> FastAPI:
     app = FastAPI(
+        lifespan=_lifespan,
         title="RoadLab",
         version=__version__,
         description="Road recordings to rig-safe references, runs, campaigns and reports. All quantities SI.",

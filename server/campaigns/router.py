@@ -1,0 +1,50 @@
+"""HTTP routes of campaigns: create, list, read with progress, pause, resume, cancel."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Body, Query
+
+from server.campaigns import service
+from server.campaigns.schemas import CampaignCreate, CampaignList, CampaignRead, CampaignState
+from server.db import SessionDep
+
+router = APIRouter(prefix="/campaigns", tags=["campaigns"])
+
+
+@router.post("", status_code=201, response_model=CampaignRead)
+def create_campaign(body: CampaignCreate, session: SessionDep) -> CampaignRead:
+    """Every block's reference is checked against the rig (422 naming the block); the first run is queued."""
+    return service.to_read(session, service.create_campaign(session, body))
+
+
+@router.get("", response_model=CampaignList)
+def list_campaigns(
+    session: SessionDep,
+    state: CampaignState | None = None,
+    rig_id: int | None = None,
+    offset: int = Query(0, ge=0),
+    limit: int = Query(50, ge=1, le=500),
+) -> CampaignList:
+    return service.list_campaigns(session, state=state, rig_id=rig_id, offset=offset, limit=limit)
+
+
+@router.get("/{campaign_id}", response_model=CampaignRead)
+def read_campaign(campaign_id: int, session: SessionDep) -> CampaignRead:
+    return service.to_read(session, service.get_campaign(session, campaign_id))
+
+
+@router.post("/{campaign_id}/pause", response_model=CampaignRead)
+def pause_campaign(
+    campaign_id: int, session: SessionDep, reason: str | None = Body(None, embed=True, max_length=2000)
+) -> CampaignRead:
+    return service.to_read(session, service.pause_campaign(session, campaign_id, reason))
+
+
+@router.post("/{campaign_id}/resume", response_model=CampaignRead)
+def resume_campaign(campaign_id: int, session: SessionDep) -> CampaignRead:
+    return service.to_read(session, service.resume_campaign(session, campaign_id))
+
+
+@router.post("/{campaign_id}/cancel", response_model=CampaignRead)
+def cancel_campaign(campaign_id: int, session: SessionDep) -> CampaignRead:
+    return service.to_read(session, service.cancel_campaign(session, campaign_id))

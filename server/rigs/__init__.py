@@ -1,0 +1,1 @@
+"""Rigs: the simulated and physical road simulators runs execute on (geometry, limits, plant, link)."""

@@ -1,0 +1,38 @@
+"""HTTP routes of rigs: create, list, read (with utilisation), update."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from fastapi import APIRouter, Query
+
+from server.db import SessionDep
+from server.rigs import service
+from server.rigs.schemas import RigCreate, RigList, RigRead, RigUpdate
+
+router = APIRouter(prefix="/rigs", tags=["rigs"])
+
+
+@router.post("", status_code=201, response_model=RigRead)
+def create_rig(body: RigCreate, session: SessionDep) -> RigRead:
+    return service.to_read(session, service.create_rig(session, body))
+
+
+@router.get("", response_model=RigList)
+def list_rigs(
+    session: SessionDep,
+    kind: Literal["sim", "udp"] | None = None,
+    offset: int = Query(0, ge=0),
+    limit: int = Query(50, ge=1, le=500),
+) -> RigList:
+    return service.list_rigs(session, kind=kind, offset=offset, limit=limit)
+
+
+@router.get("/{rig_id}", response_model=RigRead)
+def read_rig(rig_id: int, session: SessionDep) -> RigRead:
+    return service.to_read(session, service.get_rig(session, rig_id))
+
+
+@router.patch("/{rig_id}", response_model=RigRead)
+def update_rig(rig_id: int, body: RigUpdate, session: SessionDep) -> RigRead:
+    return service.to_read(session, service.update_rig(session, rig_id, body))

@@ -1,0 +1,201 @@
+"""Pydantic schemas of rigs: geometry, safety limits (SI units in every name), create/update/read."""
+
+from __future__ import annotations
+
+import math
+import re
+from datetime import datetime
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from server.signal.envelope import Hydraulics
+
+_HYDRAULICS = Hydraulics()
+RigKind = Literal["sim", "udp"]
+# Plant and imperfection options are passed through to the simulator unchanged: scalars only.
+PlantValue = float | int | bool | str
+
+_HOST_PORT = re.compile(r"^(?P<host>[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d{1,5})$")
+
+
+class RigGeometry(BaseModel):
+    """Two-actuator motorcycle rig geometry. Defaults: the paper's rig (Ø80/56 mm, 125 mm stroke)
+    under a Honda Monkey 125 (1.145 m wheelbase). Actuator coordinate 0 = fully retracted;
+    a displacement reference x is commanded around `mid_stroke_m`."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    wheelbase_m: float = Field(1.145, gt=0, le=5.0, description="front-to-rear actuator distance [m]")
+    stroke_m: float = Field(0.125, gt=0, le=2.0, description="cylinder stroke [m]")
+    mid_stroke_m: float = Field(0.0625, ge=0, description="actuator position of reference zero [m]")
+    piston_diameter_m: float = Field(0.080, gt=0, le=1.0, description="bore [m]")
+    rod_diameter_m: float = Field(0.056, gt=0, le=1.0, description="rod diameter [m]")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> RigGeometry:
+        if self.rod_diameter_m >= self.piston_diameter_m:
+            raise ValueError("rod_diameter_m must be smaller than piston_diameter_m")
+        if self.mid_stroke_m > self.stroke_m:
+            raise ValueError("mid_stroke_m must lie within the stroke")
+        return self
+
+    @property
+    def annulus_area_m2(self) -> float:
+        return math.pi / 4.0 * (self.piston_diameter_m**2 - self.rod_diameter_m**2)
+
+
+class RigLimits(BaseModel):
+    """Software safety envelope of a rig (the worker's supervisor enforces it; it never replaces
+    the rig's hardware interlocks). Velocity and acceleration defaults are the ones the
+    references are shaped to (`server.signal.envelope.Hydraulics`: 60 l/min D661-class valve at
+    the 2/3 p_s design load over the cap-side area, 0.199 m/s; half the annulus force over the
+    moving mass, 304 m/s^2). Pressure: 210 bar supply plus 10 % for inertial peaks."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    stroke_margin_m: float = Field(0.005, ge=0, description="keep-out at each stroke end [m]")
+    max_velocity_m_s: float = Field(
+        _HYDRAULICS.max_velocity_m_s, gt=0, description="largest reference velocity [m/s]"
+    )
+    max_acceleration_m_s2: float = Field(
+        _HYDRAULICS.max_acceleration_m_s2, gt=0, description="largest reference acceleration [m/s^2]"
+    )
+    following_error_m: float = Field(0.03, gt=0, description="largest |x_ref - x| before a trip [m]")
+    pressure_max_pa: float = Field(23.1e6, gt=0, description="largest chamber pressure [Pa]")
+    # Optional supervisor tunables (rig_worker/safety/config.py); null = the supervisor's default.
+    u_sat_v: float | None = Field(None, gt=0, description="command magnitude counted as saturated [V]")
+    saturation_max_s: float | None = Field(None, gt=0, description="longest continuous saturation [s]")
+    fade_s: float | None = Field(None, gt=0, description="fade-out duration after a trip [s]")
+    stuck_s: float | None = Field(None, gt=0, description="unchanged feedback this long = stuck [s]")
+    sensor_range_m: float | None = Field(None, gt=0, description="plausible reading beyond the stroke [m]")
+    pressure_sensor_max_pa: float | None = Field(None, gt=0, description="plausible pressure reading [Pa]")
+    stuck_velocity_m_s: float | None = Field(
+        None, gt=0, description="reference speed above which stuck counts [m/s]"
+    )
+    link_timeout_s: float | None = Field(None, gt=0, description="rig-link watchdog [s]")
+
+
+class RigLimitOverrides(BaseModel):
+    """Per-run tightening of a rig's limits; every field optional. Loosening is refused."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    stroke_margin_m: float | None = Field(None, ge=0)
+    max_velocity_m_s: float | None = Field(None, gt=0)
+    max_acceleration_m_s2: float | None = Field(None, gt=0)
+    following_error_m: float | None = Field(None, gt=0)
+    pressure_max_pa: float | None = Field(None, gt=0)
+
+
+def _check_address(value: str | None) -> str | None:
+    if value is None:
+        return None
+    m = _HOST_PORT.match(value.strip())
+    if not m or not 1 <= int(m.group("port")) <= 65535:
+        raise ValueError("link_address must be host:port with a port in 1..65535")
+    return value.strip()
+
+
+def _check_scalars(value: dict[str, PlantValue] | None) -> dict[str, PlantValue] | None:
+    if value is None:
+        return None
+    for key, v in value.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"{key} must be finite")
+    return value
+
+
+LinkAddress = Annotated[str | None, AfterValidator(_check_address)]
+PlantOptions = Annotated[dict[str, PlantValue] | None, AfterValidator(_check_scalars)]
+
+
+class RigCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1, max_length=200)
+    kind: RigKind = "sim"
+    description: str = Field("", max_length=2000)
+    geometry: RigGeometry = Field(default_factory=RigGeometry)
+    limits: RigLimits = Field(default_factory=RigLimits)
+    plant: PlantOptions = Field(
+        None, description="sim only: true plant parameters for the simulator (SI), passed through"
+    )
+    imperfections: PlantOptions = Field(
+        None, description="sim only: e.g. bulk_modulus_factor, valve_gain_factor, seed; passed through"
+    )
+    link_address: LinkAddress = Field(None, description="udp only: rig link address host:port")
+
+    @field_validator("name")
+    @classmethod
+    def _strip_name(cls, v: str) -> str:
+        if not v.strip():
+            raise ValueError("name must not be blank")
+        return v.strip()
+
+    @model_validator(mode="after")
+    def _kind_fields(self) -> RigCreate:
+        if self.kind == "udp":
+            if not self.link_address:
+                raise ValueError("a udp rig needs link_address (host:port)")
+            if self.plant or self.imperfections:
+                raise ValueError("plant and imperfections apply to sim rigs only")
+        else:
+            if self.link_address:
+                raise ValueError("link_address applies to udp rigs only")
+            self.plant = dict(self.plant or {})
+            self.imperfections = dict(self.imperfections or {})
+        check_envelope(self.geometry, self.limits)
+        return self
+
+
+def check_envelope(geometry: RigGeometry, limits: RigLimits) -> None:
+    low, high = limits.stroke_margin_m, geometry.stroke_m - limits.stroke_margin_m
+    if not low < geometry.mid_stroke_m < high:
+        raise ValueError("mid_stroke_m must lie strictly inside the stroke minus its margins")
+
+
+class RigUpdate(BaseModel):
+    """PATCH body: only the given fields change; geometry and limits are replaced as a whole."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = Field(None, min_length=1, max_length=200)
+    description: str | None = Field(None, max_length=2000)
+    geometry: RigGeometry | None = None
+    limits: RigLimits | None = None
+    plant: PlantOptions = None
+    imperfections: PlantOptions = None
+    link_address: LinkAddress = None
+
+
+class RigUtilisation(BaseModel):
+    busy: bool
+    current_run_id: int | None
+    active_run_ids: list[int]
+    queued_runs: int
+    workers_seen_recently: int
+    completed_runs: int
+    run_hours: float = Field(description="sum of started-to-finished time of finished runs [h]")
+
+
+class RigRead(BaseModel):
+    id: int
+    name: str
+    kind: RigKind
+    description: str
+    geometry: RigGeometry
+    limits: RigLimits
+    plant: dict[str, PlantValue] | None
+    imperfections: dict[str, PlantValue] | None
+    link_address: str | None
+    created_at: datetime
+    updated_at: datetime
+    utilisation: RigUtilisation | None = None
+
+
+class RigList(BaseModel):
+    items: list[RigRead]
+    total: int
+    offset: int
+    limit: int

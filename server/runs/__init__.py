@@ -1,0 +1,1 @@
+"""Runs: one reference on one rig with one controller; lifecycle, leases, retries, results."""

@@ -1,0 +1,43 @@
+"""HTTP routes of runs for people and scripts: create, list, read, abort."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Query
+
+from server.db import SessionDep
+from server.runs import service
+from server.runs.schemas import RunCreate, RunList, RunRead, RunState
+
+router = APIRouter(prefix="/runs", tags=["runs"])
+
+
+@router.post("", status_code=201, response_model=RunRead)
+def create_run(body: RunCreate, session: SessionDep) -> RunRead:
+    """Queue a run; 422 with the reason when the reference does not fit the rig's envelope."""
+    return service.to_read(service.create_run(session, body), result=False)
+
+
+@router.get("", response_model=RunList)
+def list_runs(
+    session: SessionDep,
+    state: RunState | None = None,
+    rig_id: int | None = None,
+    campaign_id: int | None = None,
+    offset: int = Query(0, ge=0),
+    limit: int = Query(50, ge=1, le=500),
+) -> RunList:
+    return service.list_runs(
+        session, state=state, rig_id=rig_id, campaign_id=campaign_id, offset=offset, limit=limit
+    )
+
+
+@router.get("/{run_id}", response_model=RunRead)
+def read_run(run_id: int, session: SessionDep) -> RunRead:
+    return service.read_run(session, run_id)
+
+
+@router.post("/{run_id}/abort", response_model=RunRead)
+def abort_run(run_id: int, session: SessionDep) -> RunRead:
+    """Queued: aborted now. Claimed/running: the worker sees abort_requested, fades out, ends `aborted`."""
+    run = service.abort_run(session, run_id)
+    return service.to_read(run, result=service.has_result(session, run.id))

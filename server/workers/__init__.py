@@ -1,0 +1,1 @@
+"""Worker-facing API: registration, claims (leases), start, heartbeat, result upload."""

@@ -1,0 +1,236 @@
+"""Worker protocol logic: register, claim (lease), start, heartbeat, fenced result upload."""
+
+from __future__ import annotations
+
+import hashlib
+import secrets
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from server.config import get_settings
+from server.db import utcnow
+from server.errors import BadInput, Conflict, LeaseLost, NotFound, PayloadTooLarge
+from server.rigs.models import Rig
+from server.rigs.schemas import RigCreate
+from server.rigs.service import create_rig
+from server.rigs.service import to_read as rig_read
+from server.runs import repository as run_repository
+from server.runs.lifecycle import transition
+from server.runs.models import ACTIVE_STATES, Run, RunResult
+from server.runs.schemas import ControllerSpec, RunProgress
+from server.runs.service import after_terminal, get_run, reap_expired_leases
+from server.runs.service import to_read as run_read
+from server.signal.run_recording import RunRecording
+from server.workers.models import Worker
+from server.workers.schemas import (
+    ClaimResponse,
+    HeartbeatResponse,
+    ResultAccepted,
+    ResultMeta,
+    WorkerRegister,
+    WorkerRegistered,
+)
+
+REFERENCE_RATE_HZ = 1000  # the loop rate the worker downloads the reference at [Hz]
+
+
+def _lease_until(now: datetime) -> datetime:
+    return now + timedelta(seconds=get_settings().lease_seconds)
+
+
+def _rig_by_name(session: Session, name: str) -> Rig | None:
+    return session.execute(select(Rig).where(Rig.name == name)).scalar_one_or_none()
+
+
+def register(session: Session, body: WorkerRegister) -> WorkerRegistered:
+    """A worker for `rig_name`; an unknown simulated rig is created with default geometry and plant."""
+    name = body.rig_name.strip()
+    rig = _rig_by_name(session, name)
+    if rig is None:
+        if body.rig_kind != "sim":
+            raise NotFound(
+                f"udp rig {name!r} does not exist; create it with POST /api/rigs (kind udp, link_address)"
+            )
+        try:
+            with session.begin_nested():  # another worker may be creating the same rig right now
+                rig = create_rig(session, RigCreate(name=name, kind="sim", description="created by a worker"))
+        except IntegrityError:
+            rig = _rig_by_name(session, name)
+            if rig is None:
+                raise
+    if rig.kind != body.rig_kind:
+        raise Conflict(f"rig {name!r} is a {rig.kind} rig; this worker serves {body.rig_kind}")
+    now = utcnow()
+    worker = Worker(
+        rig_id=rig.id,
+        hostname=body.hostname,
+        pid=body.pid,
+        software_version=body.software_version,
+        registered_at=now,
+        last_seen_at=now,
+    )
+    session.add(worker)
+    session.flush()
+    settings = get_settings()
+    return WorkerRegistered(
+        worker_id=worker.id,
+        rig_id=rig.id,
+        rig=rig_read(session, rig),
+        lease_seconds=settings.lease_seconds,
+        heartbeat_interval_s=settings.heartbeat_interval_s,
+    )
+
+
+def _worker(session: Session, worker_id: int) -> Worker:
+    worker = session.get(Worker, worker_id)
+    if worker is None:
+        raise NotFound(f"worker {worker_id} is not registered (register again)")
+    return worker
+
+
+def claim(session: Session, worker_id: int) -> ClaimResponse | None:
+    """Lease the next run of the worker's rig, or None when there is nothing to do."""
+    worker = _worker(session, worker_id)
+    rig = session.get(Rig, worker.rig_id)
+    assert rig is not None
+    now = utcnow()
+    worker.last_seen_at = now
+    reap_expired_leases(session, now)
+    token = secrets.token_hex(16)
+    expires = _lease_until(now)
+    run_id = run_repository.claim_next_run(
+        session, rig, worker_id=worker.id, lease_token=token, now=now, lease_expires_at=expires
+    )
+    if run_id is None:
+        return None
+    run = get_run(session, run_id)
+    run.worker_software_version = worker.software_version
+    session.flush()
+    return ClaimResponse(
+        run=run_read(run, result=False),
+        lease_token=token,
+        lease_expires_at=expires,
+        reference_samples_url=f"/api/references/{run.reference_id}/samples?rate={REFERENCE_RATE_HZ}&format=npz",
+        controller=ControllerSpec(kind=run.controller_kind, gains=run.gains),  # type: ignore[arg-type]
+        limits=run.limits,  # type: ignore[arg-type]
+        geometry=rig.geometry,
+        plant=rig.plant if rig.kind == "sim" else None,
+        imperfections=rig.imperfections if rig.kind == "sim" else None,
+    )
+
+
+def fenced_run(session: Session, run_id: int, lease_token: str, now: datetime) -> Run:
+    """The run, row-locked, if `lease_token` is its current, unexpired lease; else LeaseLost (409)."""
+    run = get_run(session, run_id, for_update=True)
+    check_lease(run, lease_token, now)
+    return run
+
+
+def check_lease(run: Run, lease_token: str, now: datetime) -> None:
+    run_id = run.id
+    if run.lease_token is None or not secrets.compare_digest(run.lease_token, lease_token):
+        raise LeaseLost(f"run {run_id}: lease token does not match the run's current lease")
+    if run.state not in ACTIVE_STATES:
+        why = f" ({run.terminal_reason})" if run.terminal_reason else ""
+        raise LeaseLost(f"run {run_id} is {run.state}{why}; the lease is gone")
+    if run.lease_expires_at is None or run.lease_expires_at <= now:
+        raise LeaseLost(f"run {run_id}: lease expired at {run.lease_expires_at}")
+
+
+def start(session: Session, run_id: int, lease_token: str) -> Run:
+    now = utcnow()
+    run = fenced_run(session, run_id, lease_token, now)
+    if run.state == "claimed":
+        transition(run, "running", now)
+    run.lease_expires_at = _lease_until(now)
+    run.heartbeat_at = now
+    session.flush()
+    return run
+
+
+def heartbeat(
+    session: Session, run_id: int, lease_token: str, progress: RunProgress | None
+) -> HeartbeatResponse:
+    now = utcnow()
+    run = fenced_run(session, run_id, lease_token, now)
+    run.lease_expires_at = _lease_until(now)
+    run.heartbeat_at = now
+    if progress is not None:
+        run.progress = progress.model_dump()
+    if run.worker_id is not None:
+        worker = session.get(Worker, run.worker_id)
+        if worker is not None:
+            worker.last_seen_at = now
+    session.flush()
+    return HeartbeatResponse(lease_expires_at=run.lease_expires_at, abort_requested=run.abort_requested)
+
+
+@dataclass(frozen=True)
+class Upload:
+    """A result upload as received: parsed meta and the raw recording bytes."""
+
+    meta: ResultMeta
+    recording: bytes
+
+
+def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccepted:
+    """Store the recording, events and report and end the run, all in this transaction.
+
+    Fenced by the lease (token, expiry, state). Re-sending an upload that was already accepted
+    with the same token returns the stored outcome (idempotent); anything else after the run
+    ended is 409 and writes nothing.
+    """
+    from server.reports.run_report import json_safe
+    from server.reports.service import compute_run_report  # reports read runs
+
+    now = utcnow()
+    digest = hashlib.sha256(upload.recording).hexdigest()
+    run = get_run(session, run_id, for_update=True)  # serialises concurrent uploads of one run
+    existing = session.get(RunResult, run_id)
+    if existing is not None:
+        same = existing.lease_token == upload.meta.lease_token and existing.recording_sha256 == digest
+        if same and existing.status == upload.meta.status:
+            return ResultAccepted(
+                run_id=run_id, state=run.state, recording_bytes=existing.recording_bytes, duplicate=True
+            )
+        raise LeaseLost(f"run {run_id} already has an accepted result; this upload was not stored")
+    check_lease(run, upload.meta.lease_token, now)
+    if upload.meta.status == "completed" and run.state != "running":
+        raise Conflict(f"run {run_id} is {run.state}: a run that never started cannot be completed")
+    if len(upload.recording) > get_settings().max_upload_bytes:
+        raise PayloadTooLarge(f"recording of {len(upload.recording)} bytes exceeds the upload limit")
+    try:
+        recording = RunRecording.from_npz_bytes(upload.recording)
+    except ValueError as exc:
+        raise BadInput(f"recording: {exc}") from None
+    report, summary = compute_run_report(recording, upload.meta)
+    stored = recording.to_npz_bytes()  # canonical, compressed
+    session.add(
+        RunResult(
+            run_id=run.id,
+            status=upload.meta.status,
+            reason=upload.meta.reason,
+            lease_token=upload.meta.lease_token,
+            safety_events=json_safe([e.model_dump() for e in upload.meta.safety_events]),
+            live_metrics=json_safe(upload.meta.live_metrics),
+            recording_npz=stored,
+            recording_bytes=len(stored),
+            recording_sha256=digest,
+            report=report,
+            summary=summary,
+            uploaded_at=now,
+        )
+    )
+    reason = upload.meta.reason
+    if upload.meta.status == "aborted" and not reason:
+        reason = "aborted by operator" if run.abort_requested else "aborted by the worker"
+    if upload.meta.status == "completed":
+        run.progress = {**(run.progress or {}), "fraction": 1.0, "eta_s": 0.0}
+    transition(run, upload.meta.status, now, reason)
+    session.flush()
+    after_terminal(session, run, now)
+    return ResultAccepted(run_id=run.id, state=run.state, recording_bytes=len(stored), duplicate=False)
