@@ -9,7 +9,9 @@ derivatives) is fed from this form rather than from sampled data.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,6 +51,28 @@ class HarmonicSeries:
     def amplitudes(self) -> NDArray[np.float64]:
         """Acceleration amplitude sqrt(A^2 + B^2) per frequency (m/s^2)."""
         return np.hypot(self.cos, self.sin)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe form; ``from_dict(to_dict())`` rebuilds an identical series (floats round-trip exactly)."""
+        return {
+            "kind": "harmonic",
+            "frequencies_hz": self.frequencies_hz.tolist(),
+            "cos": self.cos.tolist(),
+            "sin": self.sin.tolist(),
+            "t0_s": float(self.t0_s),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> HarmonicSeries:
+        try:
+            return cls(
+                np.asarray(data["frequencies_hz"], dtype=float),
+                np.asarray(data["cos"], dtype=float),
+                np.asarray(data["sin"], dtype=float),
+                float(data.get("t0_s", 0.0)),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"not a valid harmonic series: {exc}") from exc
 
     def acceleration(self, t: ArrayLike, order: int = 0) -> NDArray[np.float64]:
         """d^order a / dt^order at times t (s); order 0 is the fitted acceleration itself."""
