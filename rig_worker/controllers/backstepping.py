@@ -1,0 +1,180 @@
+"""Adaptive backstepping position control of one actuator (paper Eq. 8-16, consistent derivation, NOTES.md).
+
+States x1 = x_p, x2 = v_p, x3 = P_L = p_A - p_B; model M x2' = A x3 - F, x3' = f1 x2 + f2 x3 +
+f3 sqrt(P_s - sign(u) x3) u. With e = x_r - x1:
+
+    phi1 = x_r' + k1 e,                 z1 = phi1 - x2
+    phi2 = (M/A)(x_r'' + k1 (x_r' - x2) + k2 z1 + e) + F/A,      z2 = phi2 - x3
+    phi2' = (M/A)(x_r''' + k1 (x_r'' - a) + k2 z1' + e'),  a = (A x3 - F)/M, e' = x_r' - x2,
+                                                            z1' = x_r'' + k1 e' - a
+    u = (phi2' - f1^ x2 - f2^ x3 + k3 z2 + (A/M) z1) / (f3^ sqrt(P_s - sign(u) x3))
+
+so that e' = -k1 e + z1, z1' = -k2 z1 - e + (A/M) z2, z2' = -k3 z2 - (A/M) z1 - sum f~_i r_i
+with regressors r = (x2, x3, sqrt(P_s - sign(u) x3) u), and V = (e^2 + z1^2 + z2^2)/2 +
+sum f~_i^2 / (2 Gamma_i) decreases with f_i^' = -Gamma_i r_i z2 (Eq. 16). The estimates are
+normalised, theta_i = f_i^ / f_i,nom, with Gamma_i = gamma_i f_i,nom^2 / P_s^2, and projected
+onto [lo_i, hi_i] (theta_3 stays away from 0). sign(u) is solved exactly: the numerator's sign
+decides the branch, since f3^ sqrt(.) > 0.
+
+The discrete-time step (`_backstepping_step`) feeds the law with measured, sampled signals:
+x1 = measured position, x3 = measured P_L, x2 from an observer (model-free differentiator or
+an extended-state observer that also estimates the load force), and optionally compensates a
+first-order valve lag with a command-filtered derivative (the extensions of docs/simulation.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rig_worker.controllers.layout import (
+    BS_AREA,
+    BS_DEADZONE,
+    BS_DESIRED,
+    BS_DIST,
+    BS_F0,
+    BS_F1N,
+    BS_F2N,
+    BS_F3N,
+    BS_G1,
+    BS_HI,
+    BS_K1,
+    BS_K2,
+    BS_K3,
+    BS_LO,
+    BS_MASS,
+    BS_OBS,
+    BS_PS,
+    BS_TAUV,
+    BS_WCF,
+    BS_WOBS,
+    BSS_CF,
+    BSS_CFD,
+    BSS_DH,
+    BSS_E,
+    BSS_F0,
+    BSS_UD,
+    BSS_VH,
+    BSS_XH,
+    BSS_Z1,
+    BSS_Z2,
+    CP_DT,
+    CP_UMAX,
+    CS_INIT,
+    CS_THETA,
+    CS_U_PREV,
+)
+
+
+@njit(cache=True)
+def _backstepping_law(
+    xr: float,
+    xr1: float,
+    xr2: float,
+    xr3: float,
+    x1: float,
+    x2: float,
+    x3: float,
+    v_flow: float,
+    load_n: float,
+    th1: float,
+    th2: float,
+    th3: float,
+    p: np.ndarray,
+) -> tuple[float, float, float, float, float, float, float]:
+    """Continuous-time law: returns u [V], e, z1, z2, r1 = v_flow, r2 = x3 and sqrt(P_s - sign(u) x3).
+
+    v_flow is the velocity in the flow term f1^ v (and regressor r1): x2 in the paper's law;
+    x_r' in the desired-compensation variant. The third regressor of Eq. 16 is
+    r3 = sqrt(P_s - sign(u) x3) u.
+    """
+    k1, k2, k3 = p[BS_K1], p[BS_K2], p[BS_K3]
+    area, mass, ps = p[BS_AREA], p[BS_MASS], p[BS_PS]
+    f1 = th1 * p[BS_F1N]
+    f2 = th2 * p[BS_F2N]
+    f3 = th3 * p[BS_F3N]
+    e = xr - x1
+    e1 = xr1 - x2
+    z1 = xr1 + k1 * e - x2
+    phi2 = mass / area * (xr2 + k1 * e1 + k2 * z1 + e) + load_n / area
+    z2 = phi2 - x3
+    acc = (area * x3 - load_n) / mass
+    z1d = xr2 + k1 * e1 - acc
+    phi2d = mass / area * (xr3 + k1 * (xr2 - acc) + k2 * z1d + e1)
+    num = phi2d - f1 * v_flow - f2 * x3 + k3 * z2 + area / mass * z1
+    s = np.sqrt(max(ps - x3, 0.01 * ps)) if num >= 0.0 else np.sqrt(max(ps + x3, 0.01 * ps))
+    u = num / (f3 * s)
+    return u, e, z1, z2, v_flow, x3, s
+
+
+@njit(cache=True)
+def _backstepping_step(p: np.ndarray, s: np.ndarray, ref: np.ndarray, meas: np.ndarray) -> float:
+    """One loop tick for one actuator: ref (4,) x, v, a, jerk; meas (3,) x, p_A, p_B. Returns u [V]."""
+    dt = p[CP_DT]
+    area, mass = p[BS_AREA], p[BS_MASS]
+    xm = meas[0]
+    pl = meas[1] - meas[2]
+    if s[CS_INIT] == 0.0:
+        s[CS_INIT] = 1.0
+        s[BSS_XH] = xm
+        s[BSS_VH] = ref[1]
+        s[BSS_DH] = 0.0
+        f0 = p[BS_F0]
+        s[BSS_F0] = area * pl if np.isnan(f0) else f0
+        for j in range(3):
+            if s[CS_THETA + j] == 0.0:
+                s[CS_THETA + j] = 1.0
+        s[BSS_CF] = 0.0
+        s[BSS_CFD] = 0.0
+        s[BSS_UD] = 0.0
+    f0 = s[BSS_F0]
+    # --- velocity (and load) estimate from the measured position and pressure ---
+    w = p[BS_WOBS]
+    r = xm - s[BSS_XH]
+    if p[BS_OBS] != 0.0:
+        acc_model = (area * pl - f0) / mass + s[BSS_DH]
+        s[BSS_XH] += dt * (s[BSS_VH] + 3.0 * w * r)
+        s[BSS_VH] += dt * (acc_model + 3.0 * w * w * r)
+        s[BSS_DH] += dt * (w * w * w * r)
+    else:
+        s[BSS_XH] += dt * (s[BSS_VH] + 2.0 * 0.8 * w * r)
+        s[BSS_VH] += dt * (w * w * r)
+    vh = s[BSS_VH]
+    load = f0
+    if p[BS_DIST] != 0.0 and p[BS_OBS] != 0.0:
+        load = f0 - mass * s[BSS_DH]
+    th1, th2, th3 = s[CS_THETA], s[CS_THETA + 1], s[CS_THETA + 2]
+    v_flow = ref[1] if p[BS_DESIRED] != 0.0 else vh
+    ud, e, z1, z2, r1, r2, sq = _backstepping_law(
+        ref[0], ref[1], ref[2], ref[3], xm, vh, pl, v_flow, load, th1, th2, th3, p
+    )
+    umax = p[CP_UMAX]
+    ud = min(max(ud, -umax), umax)
+    # --- adaptation (Eq. 16, normalised), with projection onto the physical bounds ---
+    ps = p[BS_PS]
+    if abs(z2) > p[BS_DEADZONE]:
+        rr = (r1, r2, sq * ud)
+        fn = (p[BS_F1N], p[BS_F2N], p[BS_F3N])
+        for j in range(3):
+            g = p[BS_G1 + j]
+            if g > 0.0:
+                th = s[CS_THETA + j] - dt * g * fn[j] * rr[j] * z2 / (ps * ps)
+                s[CS_THETA + j] = min(max(th, p[BS_LO + j]), p[BS_HI + j])
+    s[BSS_E] = e
+    s[BSS_Z1] = z1
+    s[BSS_Z2] = z2
+    s[BSS_UD] = ud
+    # --- valve-lag compensation: u_c = u_d + tau_v d/dt(u_d), derivative from a command filter ---
+    tau = p[BS_TAUV]
+    u = ud
+    if tau > 0.0:
+        wc = p[BS_WCF]
+        # critically damped 2nd-order filter, semi-implicit Euler
+        cf, cfd = s[BSS_CF], s[BSS_CFD]
+        cfd += dt * (wc * wc * (ud - cf) - 2.0 * wc * cfd)
+        cf += dt * cfd
+        s[BSS_CF], s[BSS_CFD] = cf, cfd
+        u = ud + tau * cfd
+    u = min(max(u, -umax), umax)
+    s[CS_U_PREV] = u
+    return u

@@ -1,0 +1,67 @@
+"""Layout of the float64 parameter/state vectors shared by every controller kind (numba and Python).
+
+A controller is (kind, params (2, CP_SIZE), state (2, CS_SIZE)): one row per actuator
+(0 front, 1 rear). Every kind keeps its normalised parameter estimates theta = estimate /
+nominal at state[:, CS_THETA:CS_THETA + 3] (fixed at 1 for non-adaptive kinds), so loops
+can record them without knowing the kind.
+"""
+
+from __future__ import annotations
+
+KIND_PID = 0
+KIND_BACKSTEPPING = 1  # adaptive when any adaptation gain is > 0
+
+CP_SIZE = 32
+CS_SIZE = 24
+
+# ---- common parameters and state -----------------------------------------------------------
+CP_DT = 0  # loop period [s]
+CP_UMAX = 1  # command magnitude limit [V]
+CS_INIT = 0  # 0 until the first tick has initialised the state
+CS_THETA = 1  # 3 entries: theta_1..3 (f1, f2, f3 estimates / nominal)
+CS_U_PREV = 4  # last command [V]
+
+# ---- PID + velocity feed-forward ---------------------------------------------------------------
+PID_KP = 2  # [V/m]
+PID_KI = 3  # [V/(m s)]
+PID_KD = 4  # [V s/m]
+PID_KFF = 5  # velocity feed-forward [V s/m]
+PID_WD = 6  # derivative filter cut-off [rad/s]
+PIDS_INTEG = 8  # integral of e [m s]
+PIDS_EPREV = 9  # previous error [m]
+PIDS_ED = 10  # filtered error derivative [m/s]
+
+# ---- backstepping (paper Eq. 8-16, consistent derivation, see docs/simulation.md) ---------------
+BS_K1 = 2  # [1/s]
+BS_K2 = 3  # [1/s]
+BS_K3 = 4  # [1/s]
+BS_G1 = 5  # normalised adaptation gains gamma_i [1]: theta_i' = -gamma_i f_i,nom r_i z2 / P_s^2
+BS_G2 = 6
+BS_G3 = 7
+BS_F1N = 8  # nominal f1 [Pa/m]
+BS_F2N = 9  # nominal f2 [1/s]
+BS_F3N = 10  # nominal f3 [Pa/(s V sqrt(Pa))]
+BS_AREA = 11  # piston area A [m^2]
+BS_MASS = 12  # moving mass M seen by the actuator [kg]
+BS_PS = 13  # supply pressure [Pa]
+BS_F0 = 14  # static load force [N]; NaN: taken from the first pressure reading
+BS_LO = 15  # 3 entries: lower projection bounds of theta_1..3
+BS_HI = 18  # 3 entries: upper projection bounds of theta_1..3
+BS_WOBS = 21  # observer / differentiator bandwidth [rad/s]
+BS_OBS = 22  # 0: model-free 2nd-order differentiator, 1: extended-state observer (velocity + load)
+BS_DIST = 23  # 1: compensate the observed load force in phi2 (needs BS_OBS = 1)
+BS_TAUV = 24  # valve time constant used for lag compensation [s]; 0: off
+BS_WCF = 25  # command filter bandwidth for the valve-lag compensation [rad/s]
+BS_DEADZONE = 26  # |z2| below this [Pa] does not adapt (noise floor)
+BS_DESIRED = 27  # 1: flow term and regressor r1 use x_r' (desired compensation) instead of the estimate of x2
+
+BSS_XH = 8  # observer position [m]
+BSS_VH = 9  # observer velocity [m/s]
+BSS_DH = 10  # observer disturbance acceleration [m/s^2]
+BSS_F0 = 11  # static load force in use [N]
+BSS_CF = 12  # command filter state (value)
+BSS_CFD = 13  # command filter state (rate)
+BSS_UD = 14  # last effective (valve-side) command u_d [V]
+BSS_E = 15  # last e [m]
+BSS_Z1 = 16  # last z1 [m/s]
+BSS_Z2 = 17  # last z2 [Pa]

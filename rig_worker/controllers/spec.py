@@ -1,0 +1,149 @@
+"""Controller choices as frozen dataclasses (gains with units) and their packing into the compiled arrays.
+
+`ControllerSpec.build(plant, dt_s)` turns a choice into (kind, params (2, CP_SIZE), state
+(2, CS_SIZE)) for `controller_step`. Model-based controllers are given the NOMINAL plant
+(what the designer knows: Table 2 values, datasheets), never the simulated "true" one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rig_worker.controllers import layout as L
+from rig_worker.plant.params import PlantParams
+
+THETA_NAMES = ("f1", "f2", "f3")
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """PID + velocity feed-forward gains (per actuator, same for both)."""
+
+    kp_v_m: float = 2000.0  # [V/m]
+    ki_v_m_s: float = 0.0  # [V/(m s)]
+    kd_v_s_m: float = 0.0  # [V s/m]
+    kff_v_s_m: float = 15.7  # [V s/m]; nominal inverse flow gain A 10 sqrt(2) / (K_v sqrt(P_s - P_L0))
+    derivative_cutoff_hz: float = 100.0  # [Hz]
+
+
+@dataclass(frozen=True)
+class BacksteppingGains:
+    """Backstepping law gains and options (adaptive when any gamma is > 0)."""
+
+    k1_per_s: float = 150.0
+    k2_per_s: float = 150.0
+    k3_per_s: float = 150.0
+    gamma: tuple[float, float, float] = (0.0, 0.0, 0.0)  # normalised adaptation gains [1]
+    theta_lo: tuple[float, float, float] = (0.3, 0.0, 0.3)  # projection bounds of estimate / nominal
+    theta_hi: tuple[float, float, float] = (3.0, 20.0, 3.0)
+    observer: str = "eso"  # "eso": extended-state observer (velocity + load); "diff": differentiator
+    observer_hz: float = 40.0  # observer / differentiator bandwidth [Hz]
+    load_compensation: bool = True  # use the observed load force in phi2 (observer "eso" only)
+    valve_tau_s: float = 0.0  # first-order valve lag compensated (0: off) [s]
+    command_filter_hz: float = 60.0  # bandwidth of the command filter differentiating u_d [Hz]
+    deadzone_pa: float = 0.0  # |z2| below this does not adapt [Pa]
+    mass_factor: float = 1.0  # M used = factor x (piston + platform + unsprung mass)
+    desired_compensation: bool = True  # f1 term and its regressor use x_r' (the paper: the estimated x2)
+
+    def __post_init__(self) -> None:
+        if self.observer not in ("eso", "diff"):
+            raise ValueError("observer must be 'eso' or 'diff'")
+        for lo, hi in zip(self.theta_lo, self.theta_hi, strict=True):
+            if not lo <= 1.0 <= hi:
+                raise ValueError("projection bounds must contain the nominal value 1")
+        if self.theta_lo[2] <= 0.0:
+            raise ValueError("theta_3 lower bound must be > 0 (f3 estimate away from zero)")
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A named controller: kind "pid" or "backstepping" (adaptive or fixed) and its gains."""
+
+    name: str
+    kind: str
+    pid: PidGains = field(default_factory=PidGains)
+    backstepping: BacksteppingGains = field(default_factory=BacksteppingGains)
+
+    @property
+    def adaptive(self) -> bool:
+        return self.kind == "backstepping" and any(g > 0 for g in self.backstepping.gamma)
+
+    @property
+    def theta_names(self) -> tuple[str, ...]:
+        return THETA_NAMES if self.kind == "backstepping" else ()
+
+    def with_gains(self, **changes: Any) -> ControllerSpec:
+        """A copy with some gains replaced (keys of PidGains or BacksteppingGains)."""
+        target = self.pid if self.kind == "pid" else self.backstepping
+        return replace(
+            self, **{("pid" if self.kind == "pid" else "backstepping"): replace(target, **changes)}
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        gains = asdict(self.pid if self.kind == "pid" else self.backstepping)
+        return {"name": self.name, "kind": self.kind, "gains": gains}
+
+    def build(self, plant: PlantParams, dt_s: float) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
+        """(kind, params (2, CP_SIZE), state (2, CS_SIZE)) for `controller_step`, from the nominal plant."""
+        if not dt_s > 0:
+            raise ValueError("dt_s must be positive")
+        nominal = plant.nominal()
+        params = np.zeros((2, L.CP_SIZE))
+        state = np.zeros((2, L.CS_SIZE))
+        params[:, L.CP_DT] = dt_s
+        params[:, L.CP_UMAX] = nominal.output_max_v
+        if self.kind == "pid":
+            g = self.pid
+            params[:, L.PID_KP] = g.kp_v_m
+            params[:, L.PID_KI] = g.ki_v_m_s
+            params[:, L.PID_KD] = g.kd_v_s_m
+            params[:, L.PID_KFF] = g.kff_v_s_m
+            params[:, L.PID_WD] = 2 * np.pi * g.derivative_cutoff_hz
+            return L.KIND_PID, params, state
+        if self.kind != "backstepping":
+            raise ValueError(f"unknown controller kind {self.kind!r}")
+        g = self.backstepping
+        f1, f2, f3 = nominal.hydraulic_coefficients()
+        unsprung = (nominal.unsprung_front_kg, nominal.unsprung_rear_kg) if nominal.with_bike else (0.0, 0.0)
+        for i in range(2):
+            p = params[i]
+            p[L.BS_K1], p[L.BS_K2], p[L.BS_K3] = g.k1_per_s, g.k2_per_s, g.k3_per_s
+            p[L.BS_G1 : L.BS_G1 + 3] = g.gamma
+            p[L.BS_F1N], p[L.BS_F2N], p[L.BS_F3N] = f1, f2, f3
+            p[L.BS_AREA] = nominal.area_a_m2
+            p[L.BS_MASS] = g.mass_factor * (nominal.moving_mass_kg + unsprung[i])
+            p[L.BS_PS] = nominal.supply_pressure_pa
+            p[L.BS_F0] = np.nan  # static load from the first pressure reading
+            p[L.BS_LO : L.BS_LO + 3] = g.theta_lo
+            p[L.BS_HI : L.BS_HI + 3] = g.theta_hi
+            p[L.BS_WOBS] = 2 * np.pi * g.observer_hz
+            p[L.BS_OBS] = 1.0 if g.observer == "eso" else 0.0
+            p[L.BS_DIST] = 1.0 if g.load_compensation else 0.0
+            p[L.BS_TAUV] = g.valve_tau_s
+            p[L.BS_WCF] = 2 * np.pi * g.command_filter_hz
+            p[L.BS_DEADZONE] = g.deadzone_pa
+            p[L.BS_DESIRED] = 1.0 if g.desired_compensation else 0.0
+        return L.KIND_BACKSTEPPING, params, state
+
+
+def spec_from_dict(data: dict[str, Any]) -> ControllerSpec:
+    """Inverse of `ControllerSpec.to_dict` (for run payloads); raises ValueError on unknown fields."""
+    kind = data.get("kind")
+    gains = dict(data.get("gains") or {})
+    cls = PidGains if kind == "pid" else BacksteppingGains if kind == "backstepping" else None
+    if cls is None:
+        raise ValueError(f"unknown controller kind {kind!r}")
+    known = {f.name for f in fields(cls)}
+    unknown = set(gains) - known
+    if unknown:
+        raise ValueError(f"unknown gains for {kind}: {sorted(unknown)}")
+    for key in ("gamma", "theta_lo", "theta_hi"):
+        if key in gains:
+            gains[key] = tuple(float(v) for v in gains[key])
+    obj = cls(**gains)
+    name = str(data.get("name", kind))
+    return ControllerSpec(name=name, kind=kind, **({"pid": obj} if kind == "pid" else {"backstepping": obj}))

@@ -1,0 +1,1 @@
+"""Closed-loop simulation of the rig: compiled kernel and resumable session."""

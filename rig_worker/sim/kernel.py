@@ -1,0 +1,114 @@
+"""The compiled closed loop: sensors -> shape_reference -> controller -> check_and_limit -> DAC/delay -> plant.
+
+One numba kernel advances up to N loop ticks of the two-actuator rig, following the per-tick
+contract of `rig_worker.safety.runtime` exactly, and records the channels of a run. It stops
+early when the supervisor ends the run (MODE_NULLED / MODE_FADED) or the loop becomes
+numerically unstable (non-finite command or plant state), returning how far it got.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rig_worker.controllers.layout import CS_THETA
+from rig_worker.controllers.step import controller_step
+from rig_worker.plant.model import Y_X, _rk4_tick
+from rig_worker.plant.params import P_DELAY
+from rig_worker.plant.sensors import _measure, _output
+from rig_worker.safety.runtime import (
+    MODE_FADED,
+    MODE_NULLED,
+    S_MODE,
+    check_and_limit,
+    shape_reference,
+)
+
+STATUS_RUNNING = 0  # all requested ticks done, the run can go on
+STATUS_ENDED = 1  # the supervisor ended the run (trip nulled the valves or the fade finished)
+STATUS_UNSTABLE = 2  # non-finite controller command or plant state: the simulation cannot go on
+
+
+@njit(cache=True)
+def _closed_loop_kernel(
+    k0: int,
+    n_ticks: int,
+    dt: float,
+    n_sub: int,
+    t_s: np.ndarray,
+    reference: np.ndarray,
+    noise: np.ndarray,
+    y: np.ndarray,
+    pfilt: np.ndarray,
+    udelay: np.ndarray,
+    plant: np.ndarray,
+    kind: int,
+    cparams: np.ndarray,
+    cstate: np.ndarray,
+    sup_state: np.ndarray,
+    limits: np.ndarray,
+    hold_m: np.ndarray,
+    rec_ref: np.ndarray,
+    rec_meas: np.ndarray,
+    rec_u: np.ndarray,
+    rec_theta: np.ndarray,
+    rec_x_true: np.ndarray,
+) -> tuple[int, int]:
+    """Run ticks k0 .. k0 + n_ticks - 1 of the run.
+
+    t_s (N,), reference (N, 2, 4); noise (n_ticks, 6) standard normals of THIS chunk; y (Y_SIZE,), pfilt (2, 2),
+    udelay (D + 1, 2) pending outputs (row 0 is applied now) are plant-side state, updated in
+    place. rec_* (N, ...) are written at rows k0.. : rec_ref (N, 2, 3) x, v, a after shaping,
+    rec_meas (N, 2, 3) what the controller saw, rec_u (N, 2) command sent, rec_theta (N, 2, 3),
+    rec_x_true (N, 2) true piston positions at the tick.
+    Returns (ticks done, status).
+    """
+    ref = np.empty((2, 4))
+    meas = np.empty((2, 3))
+    u = np.empty(2)
+    applied = np.empty(2)
+    k = np.zeros((4, y.shape[0]))
+    ytmp = np.zeros(y.shape[0])
+    noise_k = np.empty(noise.shape[1])
+    delay = int(plant[P_DELAY])
+    for n in range(n_ticks):
+        kk = k0 + n
+        t = t_s[kk]
+        for j in range(noise.shape[1]):
+            noise_k[j] = noise[n, j]
+        _measure(y, plant, dt, pfilt, noise_k, meas)
+        for i in range(2):
+            for j in range(4):
+                ref[i, j] = reference[kk, i, j]
+        shape_reference(sup_state, limits, t, hold_m, ref)
+        controller_step(kind, cparams, cstate, ref, meas, u)
+        unstable = not (np.isfinite(u[0]) and np.isfinite(u[1]))
+        check_and_limit(sup_state, limits, t, ref, meas, u)  # trips (and nulls) on a non-finite u
+        if unstable:
+            u[0] = 0.0
+            u[1] = 0.0
+        for i in range(2):
+            u[i] = _output(u[i], plant)
+            for j in range(3):
+                rec_ref[kk, i, j] = ref[i, j]
+                rec_meas[kk, i, j] = meas[i, j]
+                rec_theta[kk, i, j] = cstate[i, CS_THETA + j]
+            rec_u[kk, i] = u[i]
+            rec_x_true[kk, i] = y[6 * i + Y_X]
+        # I/O delay: the command computed now reaches the valve `delay` ticks later
+        for i in range(2):
+            udelay[delay, i] = u[i]
+            applied[i] = udelay[0, i]
+        for d in range(delay):
+            for i in range(2):
+                udelay[d, i] = udelay[d + 1, i]
+        if unstable:
+            return n + 1, STATUS_UNSTABLE
+        _rk4_tick(y, applied, plant, dt, n_sub, k, ytmp)
+        for j in range(y.shape[0]):
+            if not np.isfinite(y[j]):
+                return n + 1, STATUS_UNSTABLE
+        mode = sup_state[S_MODE]
+        if mode == MODE_NULLED or mode == MODE_FADED:  # noqa: SIM109 (numba: no tuple membership)
+            return n + 1, STATUS_ENDED
+    return n_ticks, STATUS_RUNNING
