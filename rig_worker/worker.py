@@ -433,7 +433,7 @@ class Worker:
             {
                 "run_id": run_id,
                 "rig_name": self.config.rig_name,
-                "mid_stroke_m": float((spec.rig.get("geometry") or {}).get("mid_stroke_m", 0.0625)),
+                "mid_stroke_m": float(spec.reference.x_m[0].mean()),
                 "stroke_m": float((spec.rig.get("geometry") or {}).get("stroke_m", 0.125)),
                 "wheelbase_m": float((spec.rig.get("geometry") or {}).get("wheelbase_m", 1.145)),
                 "fraction": fraction,
@@ -488,7 +488,8 @@ def _verdict(session: RigSession) -> tuple[str, str]:
     if record is None:
         if session.tick >= session.n_ticks:
             return "completed", ""
-        return "failed", f"loop ended early at tick {session.tick} of {session.n_ticks} without a trip"
+        why = session.end_reason() or "without a supervisor trip"
+        return "failed", f"loop ended early at tick {session.tick} of {session.n_ticks}: {why}"
     code = record["code"]
     if code == rt.TRIP_OPERATOR_ABORT:
         return "aborted", f"operator abort: faded out to hold at t = {record['t_s']:.3f} s"

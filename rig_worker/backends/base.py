@@ -28,7 +28,7 @@ class BackendUnavailable(Exception):
 class RunSpec:
     """Everything a backend needs to execute one run (from the claim response).
 
-    reference: sampled at the loop rate, displacement about mid-stroke [m]
+    reference: sampled at the loop rate, positions in actuator coordinates [m]
     rig: RigRead-like dict (geometry, limits, plant, imperfections)
     controller_kind / gains: controller choice and its gains (SI or normalised, per controller)
     limits: the supervisor's limits vector (L_SIZE,)
@@ -98,6 +98,10 @@ class RigSession(abc.ABC):
     @abc.abstractmethod
     def window(self, n_last: int) -> dict[str, NDArray[np.float64]]:
         """The last n_last ticks: t_s (n,), ref_x_m, x_m, u_v, p_a_pa, p_b_pa (n, 2), cheap (no copy of all)."""
+
+    def end_reason(self) -> str | None:
+        """Why the loop ended early without a supervisor trip (e.g. the simulation went unstable)."""
+        return None
 
     def close(self) -> None:
         """Leave the rig safe (valves at null) and release resources."""

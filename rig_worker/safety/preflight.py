@@ -1,8 +1,8 @@
 """Pre-flight checks run before a rig is enabled: the reference is safe and the rig is ready.
 
 A refused pre-flight ends the run `failed` with the reasons below and the rig never moves.
-Reference positions are displacements about the rig's `mid_stroke_m` (the API's
-convention); the checks convert them to actuator coordinates (0 = fully retracted).
+Reference positions are in actuator coordinates (0 = fully retracted; the server's
+references hold `mid_stroke_m` at rest), the same coordinate the supervisor and the rig use.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 class ReferenceSamples:
     """A reference sampled at the loop rate.
 
-    t_s : (N,) s; x_m, v_m_s, a_m_s2, j_m_s3 : (N, 2) displacement about mid-stroke [m] and its
+    t_s : (N,) s; x_m, v_m_s, a_m_s2, j_m_s3 : (N, 2) position [m, actuator coordinate] and its
     first three derivatives, columns front, rear.
     """
 
@@ -149,7 +149,7 @@ def check_reference(ref: ReferenceSamples, env: Envelope) -> list[Check]:
             else f"samples must be {expected:.6g} s apart (loop rate {env.loop_rate_hz:g} Hz); got {dt.min():.6g}..{dt.max():.6g} s",
         )
     )
-    x_act = ref.x_m + env.mid_stroke_m
+    x_act = ref.x_m
     lo, hi = env.stroke_margin_m, env.stroke_m - env.stroke_margin_m
     over = np.maximum(lo - x_act, x_act - hi)
     worst, k, i = _worst(np.maximum(over, 0.0))
@@ -231,7 +231,7 @@ def check_rig(
     """Rig ready, and command equals feedback: the measured start position (2, 3) matches the reference."""
     checks = [Check("rig_ready", readiness.ready, readiness.reason)]
     x_meas = np.asarray(meas, dtype=np.float64)[:, 0]
-    x_start = ref.x_m[0] + env.mid_stroke_m
+    x_start = ref.x_m[0]
     if not np.all(np.isfinite(x_meas)):
         checks.append(Check("initial_position", False, f"position feedback not finite: {x_meas.tolist()}"))
         return checks

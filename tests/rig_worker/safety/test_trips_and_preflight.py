@@ -104,7 +104,7 @@ def _reference(
     # numerically (np.gradient) is fine for a pre-flight oracle; exact ones are not needed here
     env = np.sin(np.pi * t / duration_s) ** 4 if fades else np.ones_like(t)
     x = amp_m * env * np.sin(w * t)
-    x = np.stack([x, 0.8 * x], axis=1)
+    x = MID + np.stack([x, 0.8 * x], axis=1)
     v = np.gradient(x, t, axis=0)
     a = np.gradient(v, t, axis=0)
     j = np.gradient(a, t, axis=0)
@@ -122,7 +122,7 @@ READY = Readiness(True, "simulated rig ready")
 
 def _meas_at_start(ref: ReferenceSamples) -> np.ndarray:
     m = np.zeros((2, 3))
-    m[:, 0] = ref.x_m[0] + MID
+    m[:, 0] = ref.x_m[0]
     return m
 
 
