@@ -1,0 +1,161 @@
+"""`roadlab simulate`: one closed-loop run of a displacement reference on the simulated rig, metrics as JSON.
+
+The CSV (t [s], x_front [m], x_rear [m], zero-mean displacement from anywhere) goes through
+the same path as a stored reference: smooth differentiable fit, rig-safety shaping (placed at
+mid-stroke, faded in and out, stroke/velocity/acceleration checks; refused with the reason if
+it cannot be made safe), sampling at the loop rate; then `rig_worker.sim.simulate`, the code
+the worker runs for simulated rigs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from server.cli import CliError
+
+CONTROLLER_CHOICES = ("adaptive", "backstepping", "pid", "adaptive-paper-law", "paper-gains")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--reference", required=True, type=Path, help="CSV with columns t [s], x_front [m], x_rear [m]"
+    )
+    parser.add_argument("--controller", default="adaptive", choices=CONTROLLER_CHOICES)
+    parser.add_argument(
+        "--bulk-modulus-factor", type=float, default=1.0, help="true / nominal oil bulk modulus"
+    )
+    parser.add_argument("--valve-gain-factor", type=float, default=1.0, help="true / nominal valve flow gain")
+    parser.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    parser.add_argument(
+        "--no-imperfections", action="store_true", help="ideal sensors, no friction, no quantisation"
+    )
+    parser.add_argument("--no-bike", action="store_true", help="actuators without the motorcycle on them")
+    parser.add_argument("--substeps", type=int, default=None, help="RK4 sub-steps per loop tick (default 4)")
+    parser.add_argument("--rate-hz", type=float, default=1000.0, help="loop rate [Hz]")
+    parser.add_argument("--fade-s", type=float, default=None, help="fade-in/out duration [s] (default 1)")
+    parser.add_argument(
+        "--scale-to-fit", action="store_true", help="scale down to the rig's limits instead of refusing"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def _build_reference(args: argparse.Namespace, stroke_m: float) -> Any:
+    from server.signal.envelope import RigEnvelope
+    from server.signal.reference import ShapingOptions, reference_from_table
+    from server.signal.sampled_displacement import read_displacement_csv
+
+    path: Path = args.reference
+    if not path.is_file():
+        raise CliError(f"reference file not found: {path}")
+    table = read_displacement_csv(path.read_bytes())
+    options: dict[str, Any] = {}
+    if args.fade_s is not None:
+        options["fade_s"] = args.fade_s
+    if args.scale_to_fit:
+        options.update(scale_to_fit=True, scale_to_velocity=True, scale_to_acceleration=True)
+    shaped = reference_from_table(table, RigEnvelope(stroke_m=stroke_m), ShapingOptions(**options))
+    return shaped.sample(args.rate_hz)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rig_worker.controllers.presets import preset
+    from rig_worker.plant.params import PlantParams
+    from rig_worker.sim.session import DEFAULT_SUBSTEPS, simulate
+
+    for name in ("bulk_modulus_factor", "valve_gain_factor"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and 0.05 <= value <= 20.0):
+            raise CliError(f"--{name.replace('_', '-')} must be in [0.05, 20], got {value}")
+    if not (math.isfinite(args.rate_hz) and 100.0 <= args.rate_hz <= 20000.0):
+        raise CliError(f"--rate-hz must be in [100, 20000], got {args.rate_hz}")
+    n_sub = DEFAULT_SUBSTEPS if args.substeps is None else args.substeps
+    if not 1 <= n_sub <= 100:
+        raise CliError(f"--substeps must be in 1..100, got {n_sub}")
+    plant = PlantParams(
+        imperfections=not args.no_imperfections,
+        with_bike=not args.no_bike,
+        bulk_modulus_factor=args.bulk_modulus_factor,
+        valve_gain_factor=args.valve_gain_factor,
+    )
+    samples = _build_reference(args, plant.stroke_m)
+    controller = preset(args.controller)
+    try:
+        result = simulate(samples, plant, controller, seed=args.seed, n_sub=n_sub)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    report = result_report(result)
+    if args.json:
+        sys.stdout.write(json.dumps(report) + "\n")
+    else:
+        _print_table(report)
+    return 0
+
+
+def result_report(result: Any) -> dict[str, Any]:
+    """JSON-ready summary of a SimulationResult (metrics None where a value is not finite)."""
+    from server.signal.run_recording import ACTUATORS
+    from server.signal.tracking import tracking_metrics
+
+    rec = result.recording
+    names = list(rec.theta_names)
+    actuators: dict[str, Any] = {}
+    for i, name in enumerate(ACTUATORS):
+        entry: dict[str, Any]
+        ok = rec.n > 0 and all(np.all(np.isfinite(a[:, i])) for a in (rec.ref_x_m, rec.x_m, rec.u_v))
+        if ok:
+            m = tracking_metrics(rec.ref_x_m[:, i], rec.x_m[:, i], rec.u_v[:, i])
+            entry = {k: (_finite(v) if isinstance(v, float) else v) for k, v in m.to_dict().items()}
+        else:
+            entry = {k: None for k in ("rmse_m", "max_error_m", "std_error_m", "u_rms_v", "relative_rmse")}
+        if names:
+            final = result.theta_final[i]
+            entry["theta_final"] = {n: _finite(final[j]) for j, n in enumerate(names)}
+            entry["theta_true"] = {n: _finite(rec.theta_true[i, j]) for j, n in enumerate(names)}
+            entry["theta_error_pct"] = {
+                n: _finite(100.0 * (final[j] / rec.theta_true[i, j] - 1.0)) for j, n in enumerate(names)
+            }
+        actuators[name] = entry
+    wall = max(result.wall_s, 1e-9)
+    return {
+        "status": result.status,
+        "reason": result.reason,
+        "trips": result.trips,
+        "controller": result.controller.to_dict(),
+        "plant": {
+            "bulk_modulus_factor": result.plant.bulk_modulus_factor,
+            "valve_gain_factor": result.plant.valve_gain_factor,
+            "imperfections": result.plant.imperfections,
+            "with_bike": result.plant.with_bike,
+        },
+        "actuators": actuators,
+        "ticks_done": result.ticks_done,
+        "ticks_planned": result.ticks_planned,
+        "simulated_s": result.simulated_s,
+        "wall_s": result.wall_s,
+        "realtime_factor": result.simulated_s / wall,
+    }
+
+
+def _print_table(report: dict[str, Any]) -> None:
+    def mm(v: float | None) -> str:
+        return "-" if v is None else f"{v * 1e3:.3f}"
+
+    print(f"status: {report['status']}" + (f" ({report['reason']})" if report["reason"] else ""))
+    print(f"{'actuator':<8} {'RMSE mm':>9} {'max|e| mm':>10} {'std mm':>8} {'u_rms V':>8}")
+    for name, m in report["actuators"].items():
+        u = "-" if m["u_rms_v"] is None else f"{m['u_rms_v']:.3f}"
+        print(f"{name:<8} {mm(m['rmse_m']):>9} {mm(m['max_error_m']):>10} {mm(m['std_error_m']):>8} {u:>8}")
+    print(
+        f"simulated {report['simulated_s']:.2f} s in {report['wall_s']:.3f} s wall ({report['realtime_factor']:.0f}x real time)"
+    )
