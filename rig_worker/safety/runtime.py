@@ -28,7 +28,7 @@ Detectors, per actuator (0 front, 1 rear), in the order they are evaluated:
 | any of x, p_A, p_B not finite | feedback NaN | null |
 | x outside [-L_X_RANGE_M, stroke + L_X_RANGE_M] or p outside the transducer's range | feedback out of range | null |
 | x outside [L_X_MIN_M, L_X_MAX_M] | position limit | null |
-| x bit-identical for L_STUCK_S while |v_ref| >= L_STUCK_V_M_S | feedback stuck | null |
+| x bit-identical for L_STUCK_S while x_ref travels >= L_STUCK_V_M_S * L_STUCK_S | feedback stuck | null |
 | command not finite | command invalid | null |
 | |x_ref - x| > L_FOLLOW_M | following error | fade |
 | max(p_A, p_B) > L_P_MAX_PA | pressure limit | fade |
@@ -116,7 +116,7 @@ L_STUCK_S = 7  # feedback identical for this long while the reference moves = st
 L_X_RANGE_M = 8  # sensor range: readings outside [-range, stroke + range] are insane [m]
 L_STROKE_M = 9  # stroke [m]
 L_P_SENSOR_MAX_PA = 10  # pressure transducer full scale; readings outside [-5 %, 105 %] FS are insane [Pa]
-L_STUCK_V_M_S = 11  # the reference "moves" when |v_ref| >= this [m/s]
+L_STUCK_V_M_S = 11  # the reference "moves" when its mean speed over L_STUCK_S is >= this [m/s]
 L_LINK_TIMEOUT_S = 12  # link watchdog: no fresh frame for this long trips (<= 0 disables) [s]
 L_SIZE = 13
 
@@ -138,7 +138,9 @@ S_ESC_ACTUATOR = 16
 S_ESC_T = 17
 S_ESC_VALUE = 18
 S_ESC_CHANNEL = 19
-S_SIZE = 20
+S_STUCK_TRAVEL = 20  # 2 entries: reference path length since the reading last changed [m]
+S_LAST_REF_X = 22  # 2 entries: last reference position [m]
+S_SIZE = 24
 
 T_EPS_S = 1e-9  # durations are compared with this slack: tick times carry rounding error [s]
 PRESSURE_SENSOR_LOW_FRACTION = -0.05  # readings below -5 % of full scale are insane
@@ -154,6 +156,7 @@ def new_state() -> np.ndarray:
     state[S_ESC_CHANNEL] = CH_NONE
     state[S_SAT_T0 : S_SAT_T0 + 2] = -1.0
     state[S_LAST_X : S_LAST_X + 2] = np.nan
+    state[S_LAST_REF_X : S_LAST_REF_X + 2] = np.nan
     state[S_LINK_T] = -1.0
     return state
 
@@ -177,8 +180,8 @@ def make_limits(
 
     Defaults: a 250 bar pressure transducer [RIG-DEFAULTS], a +/-10 V valve counted as
     saturated from 9.9 V, 0.25 s of continuous saturation allowed, 0.5 s fade, stuck after
-    0.2 s of bit-identical position while the reference moves faster than 2 mm/s (1 um
-    sensor resolution: a live sensor changes many counts in that time).
+    0.2 s of bit-identical position while the reference travelled at least 0.4 mm (2 mm/s on
+    average; with 1 um sensor resolution a live sensor changes hundreds of counts).
     """
     positive = {
         "stroke_m": stroke_m,
@@ -311,13 +314,22 @@ def _check_feedback(
                 break
         if x < limits[L_X_MIN_M] or x > limits[L_X_MAX_M]:
             _latch(state, TRIP_POSITION_LIMIT, i, t, x, False, CH_POSITION)
-    # stuck: bit-identical reading while the (shaped) reference moves
-    if x == state[S_LAST_X + i] and abs(ref[i, 1]) >= limits[L_STUCK_V_M_S]:
-        if t - state[S_STUCK_T0 + i] >= limits[L_STUCK_S] - T_EPS_S:
+    # stuck: a bit-identical reading for L_STUCK_S while the (shaped) reference travelled at least
+    # L_STUCK_V_M_S * L_STUCK_S (path length, so an oscillating reference counts as moving)
+    step = abs(ref[i, 0] - state[S_LAST_REF_X + i])
+    if x == state[S_LAST_X + i]:
+        if np.isfinite(step):
+            state[S_STUCK_TRAVEL + i] += step
+        if (
+            t - state[S_STUCK_T0 + i] >= limits[L_STUCK_S] - T_EPS_S
+            and state[S_STUCK_TRAVEL + i] >= limits[L_STUCK_V_M_S] * limits[L_STUCK_S]
+        ):
             _latch(state, TRIP_FEEDBACK_STUCK, i, t, x, False, CH_POSITION)
     else:
         state[S_STUCK_T0 + i] = t
+        state[S_STUCK_TRAVEL + i] = 0.0
     state[S_LAST_X + i] = x
+    state[S_LAST_REF_X + i] = ref[i, 0]
 
 
 @njit(cache=True)
@@ -366,7 +378,7 @@ def check_and_limit(
     if request != TRIP_NONE:
         _latch(state, request, -1, t, 0.0, request != TRIP_LINK_WATCHDOG, CH_NONE)
     timeout = limits[L_LINK_TIMEOUT_S]
-    if timeout > 0.0 and state[S_LINK_T] >= 0.0 and t - state[S_LINK_T] > timeout:
+    if timeout > 0.0 and state[S_LINK_T] >= 0.0 and t - state[S_LINK_T] > timeout + T_EPS_S:
         _latch(state, TRIP_LINK_WATCHDOG, -1, t, t - state[S_LINK_T], False, CH_DURATION)
     for i in range(2):
         _check_feedback(state, limits, t, i, ref, meas)

@@ -22,9 +22,9 @@ def limits(**kw: float) -> np.ndarray:
     return rt.make_limits(**base)
 
 
-def calm(ref_v: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def calm(ref_v: float = 0.0, t: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ref = np.zeros((2, 4))
-    ref[:, 0] = MID
+    ref[:, 0] = MID + ref_v * t
     ref[:, 1] = ref_v
     meas = np.zeros((2, 3))
     meas[:, 0] = MID
@@ -44,6 +44,8 @@ class Oracle:
         self.sat_t0 = [None, None]
         self.last_x = [math.nan, math.nan]
         self.stuck_t0 = [0.0, 0.0]
+        self.travel = [0.0, 0.0]
+        self.last_ref = [math.nan, math.nan]
         self.request = 0
 
     def latch(self, code: int, act: int, t: float, value: float) -> None:
@@ -78,12 +80,20 @@ class Oracle:
                         break
                 if not (L[rt.L_X_MIN_M] <= x <= L[rt.L_X_MAX_M]):
                     self.latch(rt.TRIP_POSITION_LIMIT, i, t, x)
-            if x == self.last_x[i] and abs(ref[i, 1]) >= L[rt.L_STUCK_V_M_S]:
-                if t - self.stuck_t0[i] >= L[rt.L_STUCK_S] - rt.T_EPS_S:
+            step = abs(ref[i, 0] - self.last_ref[i])
+            if x == self.last_x[i]:
+                if math.isfinite(step):
+                    self.travel[i] += step
+                if (
+                    t - self.stuck_t0[i] >= L[rt.L_STUCK_S] - rt.T_EPS_S
+                    and self.travel[i] >= L[rt.L_STUCK_V_M_S] * L[rt.L_STUCK_S]
+                ):
                     self.latch(rt.TRIP_FEEDBACK_STUCK, i, t, x)
             else:
                 self.stuck_t0[i] = t
+                self.travel[i] = 0.0
             self.last_x[i] = x
+            self.last_ref[i] = ref[i, 0]
         for i in range(2):
             if not math.isfinite(u[i]):
                 self.latch(rt.TRIP_COMMAND_INVALID, i, t, u[i])
@@ -226,14 +236,15 @@ def test_stuck_feedback_trips_only_while_the_reference_moves(actuator: int) -> N
     t0 = 0.3
     for k in range(200):
         t = t0 + k * 0.001
-        ref, meas, u = calm(ref_v=0.05)
+        ref, meas, u = calm(ref_v=0.05, t=t - t0)
         meas[1 - actuator, 0] = MID + 1e-5 * k
         code = rt.check_and_limit(state, lim, t, ref, meas, u)
         if code:
             break
     assert code == rt.TRIP_FEEDBACK_STUCK
     assert state[rt.S_TRIP_ACTUATOR] == actuator
-    assert state[rt.S_TRIP_T] - t0 == pytest.approx(0.1, abs=1.5e-3)
+    # frozen for > stuck_s already: trips once the reference has travelled 0.002 m/s * 0.1 s = 0.2 mm
+    assert state[rt.S_TRIP_T] - t0 == pytest.approx(0.004, abs=1.5e-3)
     assert state[rt.S_MODE] == rt.MODE_NULLED
     np.testing.assert_array_equal(u, 0.0)
 
@@ -340,8 +351,8 @@ def test_kernel_matches_the_python_oracle(xs, ps, us, nan_at, request_at, moving
     ticks = []
     for k in range(n):
         ref = np.zeros((2, 4))
-        ref[:, 0] = MID
         ref[:, 1] = 0.01 if moving else 0.0
+        ref[:, 0] = MID + ref[:, 1] * k * 0.001
         meas = np.array([[xs[k][0], ps[k][0], ps[k][1]], [xs[k][1], ps[k][1], ps[k][0]]])
         if k % 3 == 0 and k > 0:  # repeat the previous reading to exercise the stuck detector
             meas[:, 0] = ticks[-1][2][:, 0]

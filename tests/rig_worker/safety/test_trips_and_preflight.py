@@ -78,6 +78,7 @@ def test_reset_of_stuck_sensor_needs_a_changed_reading_and_requests_cleared() ->
     for k in range(30):
         ref, meas, u = _calm()
         ref[:, 1] = 0.05
+        ref[:, 0] += 0.05 * k * 0.001
         meas[0, 0] = MID + 1e-5 * k
         rt.check_and_limit(state, lim, k * 0.001, ref, meas, u)
     assert state[rt.S_TRIP_CODE] == rt.TRIP_FEEDBACK_STUCK and state[rt.S_TRIP_ACTUATOR] == 1
