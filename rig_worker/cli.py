@@ -88,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request is noise
     from rig_worker.client import WorkerClient
     from rig_worker.worker import Worker, WorkerConfig
     from server import __version__

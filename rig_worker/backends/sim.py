@@ -28,7 +28,6 @@ from rig_worker.safety.preflight import Readiness
 from server.signal.run_recording import RunRecording
 
 FAULTS = ("position_nan", "pressure_nan", "position_out_of_range", "pressure_out_of_range", "position_stuck")
-DEFAULT_ADAPTIVE_GAMMA = (2.0, 0.0, 2.0)  # normalised adaptation gains of the "adaptive" choice [1]
 _IMPERFECTION_KEYS = (
     "bulk_modulus_factor",
     "valve_gain_factor",
@@ -84,18 +83,20 @@ def plant_from_options(plant: dict[str, Any] | None, imperfections: dict[str, An
 
 
 def controller_from_claim(kind: str, gains: dict[str, Any]) -> Any:
-    """ControllerSpec for the server's controller choice: adaptive | backstepping | pid."""
-    from rig_worker.controllers.spec import spec_from_dict
+    """ControllerSpec for the server's controller choice (adaptive | backstepping | pid): H4's preset
+    of that name with the run's gains replacing the preset's; ValueError on unknown kinds or gains."""
+    from rig_worker.controllers.presets import preset
 
-    gains = dict(gains)
-    if kind == "adaptive":
-        gains.setdefault("gamma", DEFAULT_ADAPTIVE_GAMMA)
-        return spec_from_dict({"kind": "backstepping", "name": "adaptive", "gains": gains})
-    if kind == "backstepping":
-        return spec_from_dict({"kind": "backstepping", "name": "backstepping", "gains": gains})
-    if kind == "pid":
-        return spec_from_dict({"kind": "pid", "name": "pid", "gains": gains})
-    raise ValueError(f"unknown controller kind {kind!r}")
+    spec = preset(kind)
+    if not gains:
+        return spec
+    changes = {
+        k: (tuple(float(x) for x in v) if isinstance(v, list | tuple) else v) for k, v in gains.items()
+    }
+    try:
+        return spec.with_gains(**changes)
+    except TypeError as exc:
+        raise ValueError(f"gains for {kind}: {exc}") from None
 
 
 class _FaultyNoise:
