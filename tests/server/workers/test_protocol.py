@@ -1,0 +1,171 @@
+"""The worker protocol (docs/worker-protocol.md): registration, claim rules, heartbeat, fenced results."""
+
+from __future__ import annotations
+
+import time
+from datetime import UTC, datetime, timedelta
+
+import pytest
+from sqlalchemy import func, select
+
+from server.db import new_session
+from server.runs.models import RunResult
+from tests.server.runs.lab import Lab, configure, make_recording, make_reference
+
+
+def _results() -> int:
+    session = new_session()
+    try:
+        return int(session.execute(select(func.count()).select_from(RunResult)).scalar_one())
+    finally:
+        session.close()
+
+
+def test_register_creates_sim_rig_but_not_udp(client) -> None:
+    r = client.post("/api/workers/register", json={"rig_name": "sim-new", "rig_kind": "sim", "pid": 7})
+    assert r.status_code == 201
+    body = r.json()
+    assert body["rig"]["name"] == "sim-new" and body["rig"]["kind"] == "sim"
+    assert body["lease_seconds"] == 15.0 and body["heartbeat_interval_s"] == 1.0
+    again = client.post("/api/workers/register", json={"rig_name": "sim-new", "rig_kind": "sim"}).json()
+    assert again["rig_id"] == body["rig_id"] and again["worker_id"] != body["worker_id"]
+
+    r = client.post("/api/workers/register", json={"rig_name": "bench-7", "rig_kind": "udp"})
+    assert r.status_code == 404 and "POST /api/rigs" in r.json()["detail"]
+    r = client.post("/api/workers/register", json={"rig_name": "sim-new", "rig_kind": "udp"})
+    assert r.status_code == 409
+    assert client.post("/api/workers/999/claim").status_code == 404
+
+
+def test_claim_only_own_rig_priority_and_not_before(client) -> None:
+    lab = Lab(client)
+    a, b = lab.rig("sim-a"), lab.rig("sim-b")
+    ref = make_reference()
+    wa, wb = lab.register("sim-a"), lab.register("sim-b")
+    assert lab.claim(wa) is None  # nothing queued: 204
+
+    later = (datetime.now(UTC) + timedelta(hours=1)).isoformat()
+    low = lab.run(a["id"], ref, priority=0)
+    high = lab.run(a["id"], ref, priority=5)
+    deferred = lab.run(a["id"], ref, priority=9, not_before=later)
+    on_b = lab.run(b["id"], ref)
+    assert [lab.claim(wa)["run"]["id"] for _ in range(2)] == [high["id"], low["id"]]
+    assert lab.claim(wa) is None  # the deferred one is not due yet
+    assert lab.get_run(deferred["id"])["state"] == "queued"
+    assert lab.claim(wb)["run"]["id"] == on_b["id"]
+
+
+def test_udp_rig_serves_one_run_at_a_time(client) -> None:
+    lab = Lab(client)
+    rig = lab.rig("bench", kind="udp")
+    ref = make_reference()
+    first, second = lab.run(rig["id"], ref), lab.run(rig["id"], ref)
+    w1, w2 = lab.register("bench", "udp"), lab.register("bench", "udp")
+    claim = lab.claim(w1)
+    assert claim["run"]["id"] == first["id"]
+    assert claim["plant"] is None
+    assert lab.claim(w2) is None and lab.claim(w1) is None  # busy
+    lab.start(first["id"], claim["lease_token"])
+    assert lab.upload(first["id"], claim["lease_token"]).status_code == 200
+    assert lab.claim(w2)["run"]["id"] == second["id"]
+
+
+def test_sim_pool_serves_several_runs_at_once(client) -> None:
+    lab = Lab(client)
+    rig = lab.rig()
+    ref = make_reference()
+    runs = [lab.run(rig["id"], ref)["id"] for _ in range(3)]
+    workers = [lab.register() for _ in range(3)]
+    assert sorted(lab.claim(w)["run"]["id"] for w in workers) == runs
+
+
+def test_heartbeat_extends_lease_and_rejects_wrong_token(client) -> None:
+    lab = Lab(client)
+    rig = lab.rig()
+    run = lab.run(rig["id"], make_reference())
+    claim = lab.claim(lab.register())
+    token = claim["lease_token"]
+    first = datetime.fromisoformat(claim["lease_expires_at"])
+    time.sleep(0.01)
+    hb = lab.heartbeat(run["id"], token, fraction=0.1, elapsed_s=0.1)
+    assert hb.status_code == 200 and datetime.fromisoformat(hb.json()["lease_expires_at"]) > first
+    r = lab.heartbeat(run["id"], "0" * 32)
+    assert r.status_code == 409 and "token" in r.json()["detail"]
+    assert lab.start(run["id"], "0" * 32).status_code == 409
+    r = lab.upload(run["id"], "0" * 32, "failed")
+    assert r.status_code == 409 and _results() == 0
+    bad_progress = client.post(
+        f"/api/runs/{run['id']}/heartbeat", json={"lease_token": token, "progress": {"fraction": 2}}
+    )
+    assert bad_progress.status_code == 422
+
+
+def test_result_validation_writes_nothing(client) -> None:
+    lab = Lab(client)
+    rig = lab.rig()
+    run = lab.run(rig["id"], make_reference())
+    claim = lab.claim(lab.register())
+    token = claim["lease_token"]
+    lab.start(run["id"], token)
+    r = lab.upload(run["id"], token, recording=b"not an npz")
+    assert r.status_code == 422 and "recording" in r.json()["detail"]
+    r = client.post(
+        f"/api/runs/{run['id']}/result",
+        data={"meta": "{not json"},
+        files={"recording": ("r.npz", make_recording().to_npz_bytes(), "application/octet-stream")},
+    )
+    assert r.status_code == 422 and "JSON" in r.json()["detail"]
+    r = client.post(
+        f"/api/runs/{run['id']}/result",
+        data={"meta": '{"lease_token": "x", "status": "done"}'},
+        files={"recording": ("r.npz", b"", "application/octet-stream")},
+    )
+    assert r.status_code == 422 and "status" in r.json()["detail"]
+    assert _results() == 0 and lab.get_run(run["id"])["state"] == "running"
+    # then the real upload goes through, and re-sending it is idempotent
+    rec = make_recording()
+    assert lab.upload(run["id"], token, recording=rec).json()["duplicate"] is False
+    again = lab.upload(run["id"], token, recording=rec)
+    assert again.status_code == 200 and again.json()["duplicate"] is True
+    different = lab.upload(run["id"], token, recording=make_recording(error_amp_m=2e-3))
+    assert different.status_code == 409 and _results() == 1
+
+
+def test_failed_before_start_with_empty_recording(client) -> None:
+    """A pre-flight refusal uploads `failed` with no samples from `claimed`."""
+    from tests.server.runs.lab import make_recording as mk
+
+    lab = Lab(client)
+    rig = lab.rig()
+    run = lab.run(rig["id"], make_reference())
+    claim = lab.claim(lab.register())
+    r = lab.upload(
+        run["id"], claim["lease_token"], "failed", recording=mk(n=0), reason="pre-flight refused: x"
+    )
+    assert r.status_code == 200, r.text
+    got = lab.get_run(run["id"])
+    assert got["state"] == "failed" and got["terminal_reason"] == "pre-flight refused: x"
+    report = client.get(f"/api/runs/{run['id']}/report").json()
+    assert report["actuators"] is None and "no tracking metrics" in report["notes"][0]
+
+
+@pytest.fixture
+def short_lease(monkeypatch: pytest.MonkeyPatch) -> None:
+    configure(monkeypatch, lease_seconds=0.4, reaper_interval_s=0.05, retry_backoff_s=0.01)
+
+
+def test_late_result_after_expiry_is_rejected_and_nothing_written(short_lease, client) -> None:
+    lab = Lab(client)
+    rig = lab.rig()
+    run = lab.run(rig["id"], make_reference())
+    claim = lab.claim(lab.register())
+    token = claim["lease_token"]
+    lab.start(run["id"], token)
+    time.sleep(0.7)  # the worker is "SIGSTOPped" past its lease
+    r = lab.upload(run["id"], token)
+    assert r.status_code == 409
+    assert _results() == 0
+    got = lab.get_run(run["id"])
+    assert got["state"] == "interrupted" and got["terminal_reason"] == "lease expired (worker lost)"
+    assert got["has_result"] is False
+    assert lab.heartbeat(run["id"], token).status_code == 409
