@@ -163,6 +163,15 @@ class SimulatedRigSession:
         self.ticks_done = 0
         self._status = STATUS_RUNNING
         self.wall_s = 0.0
+        self._run_kernel(0, 0, np.zeros((0, N_NOISE)))  # compile / load the cached kernel outside the timing
+
+    def _run_kernel(self, start: int, n: int, noise: NDArray[np.float64]) -> tuple[int, int]:
+        done, status = _closed_loop_kernel(
+            start, n, self.dt_s, self.n_sub, self.t_s, self.reference, noise, self._y, self._pfilt,
+            self._udelay, self._p, self._kind, self._cparams, self._cstate, self.supervisor, self.limits,
+            self.hold_m, self._rec_ref, self._rec_meas, self._rec_u, self._rec_theta, self._rec_x_true,
+        )  # fmt: skip
+        return int(done), int(status)
 
     # ---- control between chunks ----------------------------------------------------------------
     def request(self, code: int) -> None:
@@ -196,14 +205,10 @@ class SimulatedRigSession:
         n = int(min(n_ticks, self.t_s.size - start))
         noise = self._rng.standard_normal((n, N_NOISE))
         t0 = time.perf_counter()
-        done, status = _closed_loop_kernel(
-            start, n, self.dt_s, self.n_sub, self.t_s, self.reference, noise, self._y, self._pfilt,
-            self._udelay, self._p, self._kind, self._cparams, self._cstate, self.supervisor, self.limits,
-            self.hold_m, self._rec_ref, self._rec_meas, self._rec_u, self._rec_theta, self._rec_x_true,
-        )  # fmt: skip
+        done, status = self._run_kernel(start, n, noise)
         self.wall_s += time.perf_counter() - t0
-        self.ticks_done = start + int(done)
-        self._status = int(status)
+        self.ticks_done = start + done
+        self._status = status
         return SimulationChunk(start, int(done), self.status, float(self.t_s[self.ticks_done - 1]))
 
     # ---- results --------------------------------------------------------------------------------
