@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import warnings
 from typing import IO, Any
 
@@ -23,6 +24,10 @@ def read_mdf(fh: IO[bytes]) -> tuple[list[ParsedChannel], dict[str, Any]]:
     try:
         from asammdf import MDF
 
+        if not isinstance(fh, (io.BytesIO, io.BufferedReader, io.BufferedRandom)):
+            # asammdf only takes real files and BytesIO (not e.g. SpooledTemporaryFile)
+            fh.seek(0)
+            fh = io.BytesIO(fh.read())
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             mdf = MDF(fh)

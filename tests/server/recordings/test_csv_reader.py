@@ -21,7 +21,9 @@ def read(text: str | bytes, name: str = "r.csv", **kw):  # type: ignore[no-untyp
 @pytest.mark.parametrize("delim", [",", ";", "\t", "|"])
 def test_delimiters_and_units(delim: str) -> None:
     rows = ["t [s]", "az [g]", "ax (m/s^2)", "disp_mm"]
-    lines = [delim.join(rows)] + [delim.join(f"{v:.4f}" for v in (i / 100, i * 0.5, -i, 2 * i)) for i in range(50)]
+    lines = [delim.join(rows)] + [
+        delim.join(f"{v:.4f}" for v in (i / 100, i * 0.5, -i, 2 * i)) for i in range(50)
+    ]
     rec = read("\n".join(lines) + "\n")
     assert [c.name for c in rec.channels] == ["az", "ax", "disp_mm"]
     az, ax, disp = rec.channels
@@ -63,7 +65,9 @@ def test_unix_ms_time_column_and_irregular_phone_timestamps() -> None:
     (az,) = rec.channels
     assert az.time_s is not None, "irregular timestamps must be kept"
     np.testing.assert_allclose(az.time_s, (t_ms - t_ms[0]) / 1000, atol=1e-9)
-    assert rec.metadata["start_unix_s"] == pytest.approx(1_700_000_000.0 + (t_ms[0] - 1_700_000_000_000) / 1000)
+    assert rec.metadata["start_unix_s"] == pytest.approx(
+        1_700_000_000.0 + (t_ms[0] - 1_700_000_000_000) / 1000
+    )
     assert "irregular_time" in rec.quality.flags
     assert az.sample_rate_hz == pytest.approx(100.0, rel=0.05)
 

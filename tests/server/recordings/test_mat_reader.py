@@ -23,7 +23,9 @@ def mat(**variables) -> io.BytesIO:  # type: ignore[no-untyped-def]
 
 def test_time_vector_units_struct_and_suffix() -> None:
     t = np.arange(512) / 256
-    rec = read_recording(mat(t=t, az_front_g=np.sin(t), az_rear=np.cos(t), units={"az_rear": "m/s^2"}), "r.mat")
+    rec = read_recording(
+        mat(t=t, az_front_g=np.sin(t), az_rear=np.cos(t), units={"az_rear": "m/s^2"}), "r.mat"
+    )
     assert rec.format == "mat"
     front, rear = rec.channel("az_front_g"), rec.channel("az_rear")
     assert front.unit == "m/s^2" and front.original_unit == "g"  # from the name suffix _g
@@ -44,7 +46,9 @@ def test_sample_rate_variable_and_matrix_columns() -> None:
 
 
 def test_struct_fields_are_flattened() -> None:
-    rec = read_recording(mat(front={"az_g": np.ones(20), "t": np.arange(20) * 0.1}), "r.mat", time_column="front.t")
+    rec = read_recording(
+        mat(front={"az_g": np.ones(20), "t": np.arange(20) * 0.1}), "r.mat", time_column="front.t"
+    )
     (ch,) = rec.channels
     assert ch.name == "front.az_g" and ch.unit == "m/s^2"
     np.testing.assert_allclose(ch.samples, G)

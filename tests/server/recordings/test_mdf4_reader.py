@@ -55,13 +55,19 @@ def test_known_signals(shared_data: Path) -> None:
     np.testing.assert_allclose(sine.samples, np.sin(np.arange(10000)), atol=1e-12)
     np.testing.assert_array_equal(deflate.channel("Sawtooth data").samples, np.arange(10000) % 20)
 
-    linear = read_recording(shared_data / DIR / "Vector_LinearConversion.mf4", "x.mf4").channel("Data channel")
-    np.testing.assert_allclose(linear.samples, -4.8 - 3.2 * np.arange(10), rtol=1e-12)  # raw 0..9, phys = -4.8 - 3.2 raw
+    linear = read_recording(shared_data / DIR / "Vector_LinearConversion.mf4", "x.mf4").channel(
+        "Data channel"
+    )
+    np.testing.assert_allclose(
+        linear.samples, -4.8 - 3.2 * np.arange(10), rtol=1e-12
+    )  # raw 0..9, phys = -4.8 - 3.2 raw
 
     real = read_recording(shared_data / DIR / "Vector_RealTypes.MF4", "x.mf4")
     ramp = -10 + 0.1 * np.arange(202)
     np.testing.assert_allclose(real.channel("Counter_DOUBLE_LE").samples, ramp, atol=1e-12)
-    np.testing.assert_array_equal(real.channel("Counter_DOUBLE_BE").samples, real.channel("Counter_DOUBLE_LE").samples)
+    np.testing.assert_array_equal(
+        real.channel("Counter_DOUBLE_BE").samples, real.channel("Counter_DOUBLE_LE").samples
+    )
     np.testing.assert_allclose(real.channel("Counter_FLOAT_BE").samples, ramp, atol=2e-5)  # float32 counter
 
     canape = read_recording(shared_data / DIR / "Vector_CANape.MF4", "x.mf4")
@@ -71,6 +77,9 @@ def test_known_signals(shared_data: Path) -> None:
     assert canape.channel("channel1").sample_rate_hz == pytest.approx(100.0)  # groups keep their own rates
 
 
+@pytest.mark.filterwarnings(
+    "ignore::pytest.PytestUnraisableExceptionWarning"
+)  # asammdf.__del__ on a half-built object
 def test_file_object_and_garbage(shared_data: Path) -> None:
     data = (shared_data / DIR / "Vector_RealTypes.MF4").read_bytes()
     rec = read_recording(io.BytesIO(data), "upload.mf4")

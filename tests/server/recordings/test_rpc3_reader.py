@@ -134,6 +134,11 @@ def test_truncated_and_garbage_rpc3_are_4xx(shared_data: Path) -> None:
     with pytest.raises(BadInput, match="truncated"):
         read_recording(io.BytesIO(data[:200_000]), "b.rsp")
     with pytest.raises(BadInput, match="NUM_HEADER_BLOCKS"):
-        read_recording(io.BytesIO(data[:128] + b"NUM_HEADER_BLOCKS".ljust(32, b"\0") + b"x".ljust(96, b"\0") + data[256:4000]), "b.rsp")
+        read_recording(
+            io.BytesIO(
+                data[:128] + b"NUM_HEADER_BLOCKS".ljust(32, b"\0") + b"x".ljust(96, b"\0") + data[256:4000]
+            ),
+            "b.rsp",
+        )
     with pytest.raises(BadInput, match="not an RPC III file"):
         read_recording(io.BytesIO(b"\0" * 4096), "b.rsp")
