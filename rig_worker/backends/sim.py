@@ -187,7 +187,15 @@ class SimRigSession(RigSession):
         from rig_worker.plant.model import Y_PA, Y_PB, Y_X
 
         y = self.sim.state_vector
-        return np.array([[y[6 * i + Y_X], y[6 * i + Y_PA], y[6 * i + Y_PB]] for i in range(2)])
+        meas = np.array([[y[6 * i + Y_X], y[6 * i + Y_PA], y[6 * i + Y_PB]] for i in range(2)])
+        f = self.fault
+        if f is not None and f.t_s <= self.tick * self.dt_s:  # a broken transducer reads broken at rest too
+            col = 0 if f.kind.startswith("position") else 1
+            if f.kind.endswith("nan"):
+                meas[f.actuator, col] = np.nan
+            elif f.kind.endswith("out_of_range"):
+                meas[f.actuator, col] += 0.5 if col == 0 else 500e5
+        return meas
 
     def advance(self, n_ticks: int) -> int:
         if self.fault is not None and self.fault.kind == "position_stuck":
