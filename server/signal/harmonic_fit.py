@@ -29,14 +29,17 @@ well-conditioned for windows far from the record start. Inputs must be uniformly
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import fft as spfft
 from scipy import linalg
+from threadpoolctl import ThreadpoolController
 
 from server.errors import BadInput
 from server.signal._dtft import _dtft_moments
@@ -114,6 +117,28 @@ class HarmonicFit:
 
 # ---------------------------------------------------------------------------- public API
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+_threadpools: ThreadpoolController | None = None
+
+
+def single_threaded_blas(fn: _F) -> _F:
+    """Run fn with BLAS limited to one thread.
+
+    The fits multiply thin matrices (2K x N by N x 2); multi-threaded BLAS only adds
+    synchronisation there and, on a loaded machine, slows a fit down several-fold. One thread
+    per fit also lets the server run several fits side by side.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        global _threadpools
+        if _threadpools is None:
+            _threadpools = ThreadpoolController()
+        with _threadpools.limit(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
 
 def fit_harmonics(
     t: ArrayLike,
@@ -132,6 +157,7 @@ def fit_harmonics(
     raise BadInput(f"unknown fit method {method!r}; use one of {', '.join(METHODS)}")
 
 
+@single_threaded_blas
 def fit_fft_bins(
     t: ArrayLike, y: ArrayLike, k: int = DEFAULT_K, *, band_hz: tuple[float, float] | None = None
 ) -> HarmonicFit:
@@ -170,6 +196,7 @@ def fit_fft_bins(
     )
 
 
+@single_threaded_blas
 def fit_estimated(
     t: ArrayLike,
     y: ArrayLike,
@@ -254,6 +281,7 @@ def fit_estimated(
     )
 
 
+@single_threaded_blas
 def fit_to_target_r2(
     t: ArrayLike,
     y: ArrayLike,
@@ -354,10 +382,10 @@ class _IncrementalLeastSquares:
         return 1.0 - float(r @ r) / self.ss_tot if self.ss_tot > 0 else 1.0
 
     def exact_refit(self) -> None:
-        """Final amplitudes by an orthogonal (QR/SVD) solve of the design matrix, immune to Gram rounding."""
+        """Final amplitudes by a pivoted-QR solve of the design matrix, immune to Gram rounding."""
         m = 2 * self.count
         if m:
-            self.coef = linalg.lstsq(self.basis[:m].T, self.y, check_finite=False, lapack_driver="gelsd")[0]
+            self.coef = linalg.lstsq(self.basis[:m].T, self.y, check_finite=False, lapack_driver="gelsy")[0]
 
 
 class _Refiner:

@@ -46,6 +46,7 @@ from server.signal.harmonic_fit import (
     fit_harmonics,
     fit_to_target_r2,
     metrics,
+    single_threaded_blas,
 )
 
 DEFAULT_WINDOW_S = 10.0  # s, length of each segment
@@ -255,6 +256,7 @@ def segment_bounds(
     return np.column_stack([starts, ends])
 
 
+@single_threaded_blas
 def fit_segmented(
     t: ArrayLike,
     y: ArrayLike,
