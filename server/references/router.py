@@ -1,0 +1,175 @@
+"""REST endpoints for references (thin): create from fits or an uploaded CSV, list, read, sample, delete."""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Literal
+
+from fastapi import APIRouter, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from pydantic import ValidationError
+
+from server.config import get_settings
+from server.db import SessionDep
+from server.errors import BadInput
+from server.references import service
+from server.references.schemas import (
+    EnvelopeOverrides,
+    ReferenceCreate,
+    ReferenceList,
+    ReferenceRead,
+    ReferenceSamplesRead,
+    ShapingFields,
+)
+from server.signal.reference import DEFAULT_LOOP_RATE_HZ, MAX_SAMPLE_RATE_HZ
+from server.signal.sampled_displacement import DEFAULT_BANDWIDTH_HZ
+
+router = APIRouter(prefix="/references", tags=["references"])
+
+_SHAPING_FIELDS = tuple(ShapingFields.model_fields)
+_ENVELOPE_FIELDS = tuple(EnvelopeOverrides.model_fields)
+
+_UPLOAD_SCHEMA: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file"],
+                    "properties": {
+                        "file": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "CSV with a header t, x_front, x_rear (s, m, m)",
+                        },
+                        "name": {"type": "string"},
+                        "rig_id": {"type": "integer"},
+                        "bandwidth_hz": {"type": "number", "description": f"default {DEFAULT_BANDWIDTH_HZ}"},
+                        **{f: {"type": "string"} for f in _SHAPING_FIELDS + _ENVELOPE_FIELDS},
+                    },
+                }
+            }
+        },
+    }
+}
+
+
+def _validation_detail(exc: ValidationError) -> str:
+    return "; ".join(f"{'.'.join(str(p) for p in e['loc']) or 'body'}: {e['msg']}" for e in exc.errors())
+
+
+@router.post("", status_code=201, response_model=ReferenceRead)
+def create_reference(body: ReferenceCreate, session: SessionDep) -> ReferenceRead:
+    """Shape a reference from fits; 422 with the reason when it cannot be made rig-safe."""
+    return service.to_read(session, service.create_from_fits(session, body))
+
+
+@router.post("/upload", status_code=201, response_model=ReferenceRead, openapi_extra=_UPLOAD_SCHEMA)
+async def upload_reference(request: Request, session: SessionDep) -> ReferenceRead:
+    """A displacement CSV made elsewhere (t [s], x_front [m], x_rear [m]), shaped like any other reference."""
+    from server.recordings.upload import read_multipart_upload
+
+    form = await read_multipart_upload(request, get_settings().max_upload_bytes)
+    try:
+        if form.file is None:
+            raise BadInput("no 'file' part in the upload")
+        fields = {k: v for k, v in form.fields.items() if v.strip() != ""}
+        unknown = set(fields) - {"name", "rig_id", "bandwidth_hz", *_SHAPING_FIELDS, *_ENVELOPE_FIELDS}
+        if unknown:
+            raise BadInput(f"unknown form field(s): {', '.join(sorted(unknown))}")
+        try:
+            shaping = ShapingFields.model_validate({k: fields[k] for k in _SHAPING_FIELDS if k in fields})
+            envelope = EnvelopeOverrides.model_validate(
+                {k: fields[k] for k in _ENVELOPE_FIELDS if k in fields}
+            )
+            rig_id = int(fields["rig_id"]) if "rig_id" in fields else None
+            bandwidth = float(fields.get("bandwidth_hz", DEFAULT_BANDWIDTH_HZ))
+        except ValidationError as exc:
+            raise BadInput(_validation_detail(exc)) from None
+        except ValueError as exc:
+            raise BadInput(f"rig_id / bandwidth_hz: {exc}") from None
+        upload = form.file
+        data = upload.file.read()
+
+        def store() -> ReferenceRead:
+            row = service.create_from_upload(
+                session,
+                data,
+                filename=upload.filename,
+                name=fields.get("name"),
+                shaping=shaping,
+                envelope=envelope,
+                rig_id=rig_id,
+                bandwidth_hz=bandwidth,
+            )
+            return service.to_read(session, row)
+
+        return await run_in_threadpool(store)
+    except UnicodeDecodeError:
+        raise BadInput("the displacement file is not UTF-8 text (expected a CSV)") from None
+    finally:
+        form.close()
+
+
+@router.get("", response_model=ReferenceList)
+def list_references(
+    session: SessionDep,
+    fit_id: int | None = None,
+    kind: Literal["fits", "upload"] | None = None,
+    offset: int = Query(0, ge=0),
+    limit: int = Query(50, ge=1, le=500),
+) -> ReferenceList:
+    return service.list_references(session, offset=offset, limit=limit, fit_id=fit_id, kind=kind)
+
+
+@router.get("/{reference_id}", response_model=ReferenceRead)
+def read_reference(reference_id: int, session: SessionDep) -> ReferenceRead:
+    return service.to_read(session, service.get_reference(session, reference_id))
+
+
+@router.get(
+    "/{reference_id}/samples",
+    response_model=ReferenceSamplesRead,
+    responses={
+        200: {"content": {"application/octet-stream": {}}, "description": "JSON, or np.savez with format=npz"}
+    },
+)
+def reference_samples(
+    reference_id: int,
+    session: SessionDep,
+    rate: float = Query(DEFAULT_LOOP_RATE_HZ, gt=0, le=MAX_SAMPLE_RATE_HZ, description="loop rate [Hz]"),
+    start: float | None = Query(
+        None, description="first sample time [s], reference time (0 = fade-in start)"
+    ),
+    end: float | None = Query(None, description="last sample time [s]"),
+    format: Literal["json", "npz"] = "json",
+) -> Any:
+    """x, v, a, jerk per actuator at t_k = k / rate. npz: arrays t_s (N,), x_m, v_m_s, a_m_s2, j_m_s3 (N, 2)."""
+    limit = service.MAX_SAMPLES_NPZ if format == "npz" else service.MAX_SAMPLES_JSON
+    s = service.sample_reference(
+        session, reference_id, rate_hz=rate, start_s=start, end_s=end, max_samples=limit
+    )
+    if format == "npz":
+        return Response(
+            content=s.to_npz_bytes(),
+            media_type="application/octet-stream",
+            headers={"Content-Disposition": f'attachment; filename="reference-{reference_id}.npz"'},
+        )
+    body = {
+        "reference_id": reference_id,
+        "rate_hz": rate,
+        "t_s": s.t_s.tolist(),
+        "x_m": s.x_m.tolist(),
+        "v_m_s": s.v_m_s.tolist(),
+        "a_m_s2": s.a_m_s2.tolist(),
+        "j_m_s3": s.j_m_s3.tolist(),
+    }
+    return Response(content=json.dumps(body), media_type="application/json")
+
+
+@router.delete("/{reference_id}", status_code=204)
+def delete_reference(reference_id: int, session: SessionDep) -> Response:
+    """409 while runs or campaign blocks use the reference."""
+    service.delete_reference(session, reference_id)
+    return Response(status_code=204)

@@ -1,0 +1,358 @@
+"""Reference logic: shape from fits or uploaded samples, store, rebuild deterministically, sample, delete."""
+
+from __future__ import annotations
+
+import io
+import math
+import threading
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from server.errors import BadInput, Conflict, NotFound
+from server.fits.models import Fit
+from server.recordings.models import Recording
+from server.references import repository
+from server.references.dependents import describe, foreign_key_dependents
+from server.references.models import RigReference
+from server.references.schemas import (
+    EnvelopeOverrides,
+    ReferenceCreate,
+    ReferenceList,
+    ReferenceRead,
+    ShapingFields,
+)
+from server.signal.envelope import RigEnvelope
+from server.signal.reference import (
+    ActuatorSource,
+    ReferenceSamples,
+    ReferenceUsage,
+    ShapedReference,
+    ShapingOptions,
+    shape_reference,
+)
+from server.signal.sampled_displacement import (
+    DEFAULT_BANDWIDTH_HZ,
+    DisplacementTable,
+    SampledDisplacement,
+    read_displacement_csv,
+)
+from server.signal.segmented import model_from_dict
+
+ACCELERATION_UNIT = "m/s^2"
+MAX_UPLOAD_SAMPLES = 20_000_000  # rows of an uploaded displacement CSV
+MAX_SAMPLES_JSON = 200_000  # samples per JSON response; use format=npz or start/end beyond that
+MAX_SAMPLES_NPZ = 5_000_000  # samples per npz response (5e6 x 9 float64 = 360 MB); chunk beyond
+_CACHE_SIZE = 8  # rebuilt references kept per process (sampled uploads take seconds to rebuild)
+
+_cache: OrderedDict[tuple[str, int, str], ShapedReference] = OrderedDict()
+_cache_lock = threading.Lock()
+
+
+# ---- envelope and options ------------------------------------------------------------------------
+
+
+def _envelope(session: Session, rig_id: int | None, overrides: EnvelopeOverrides) -> RigEnvelope:
+    base = RigEnvelope()
+    if rig_id is not None:
+        from server.rigs.models import Rig
+
+        rig = session.get(Rig, rig_id)
+        if rig is None:
+            raise NotFound(f"rig {rig_id} not found")
+        g, lim = rig.geometry or {}, rig.limits or {}
+        base = base.with_overrides(
+            stroke_m=g.get("stroke_m"),
+            mid_stroke_m=g.get("mid_stroke_m"),
+            wheelbase_m=g.get("wheelbase_m"),
+            margin_m=lim.get("stroke_margin_m"),
+            max_velocity_m_s=lim.get("max_velocity_m_s"),
+            max_acceleration_m_s2=lim.get("max_acceleration_m_s2"),
+        )
+    return base.with_overrides(**overrides.model_dump(exclude_none=True))
+
+
+def _options(fields: ShapingFields) -> ShapingOptions:
+    return ShapingOptions(
+        scale=fields.scale,
+        target_peak_m=fields.target_peak_m,
+        scale_to_fit=fields.scale_to_fit,
+        scale_to_velocity=fields.scale_to_velocity,
+        scale_to_acceleration=fields.scale_to_acceleration,
+        fade_s=fields.fade_s,
+        start_s=fields.start_s,
+        end_s=fields.end_s,
+    )
+
+
+def _shaping_dict(fields: ShapingFields) -> dict[str, Any]:
+    return {name: getattr(fields, name) for name in ShapingFields.model_fields}
+
+
+# ---- sources ------------------------------------------------------------------------------------------
+
+
+def _fit(session: Session, fit_id: int) -> Fit:
+    fit = session.get(Fit, fit_id)
+    if fit is None:
+        raise NotFound(f"fit {fit_id} not found")
+    return fit
+
+
+def _fit_source(fit: Fit) -> tuple[Any, tuple[float, float]]:
+    """The fit's model as a displacement source, and the window where it represents data (s)."""
+    if fit.unit != ACCELERATION_UNIT:
+        raise BadInput(
+            f"fit {fit.id} is of channel {fit.channel_name!r} in {fit.unit}; a displacement reference needs an "
+            f"acceleration channel ({ACCELERATION_UNIT})"
+        )
+    return model_from_dict(fit.model), (float(fit.start_s), float(fit.end_s))
+
+
+def _fit_actuators(session: Session, ref: RigReference) -> tuple[ActuatorSource, ActuatorSource]:
+    if ref.front_fit_id is None:  # pragma: no cover - guarded at creation
+        raise BadInput(f"reference {ref.id} has no front fit")
+    front_model, front_domain = _fit_source(_fit(session, ref.front_fit_id))
+    if ref.rear_fit_id is None:
+        rear_model, rear_domain = front_model, front_domain
+    else:
+        rear_model, rear_domain = _fit_source(_fit(session, ref.rear_fit_id))
+    return (
+        ActuatorSource(front_model, 0.0, front_domain),
+        ActuatorSource(rear_model, float(ref.rear_delay_s), rear_domain),
+    )
+
+
+def _upload_actuators(ref: RigReference) -> tuple[ActuatorSource, ActuatorSource]:
+    if ref.samples_npz is None:  # pragma: no cover - guarded at creation
+        raise BadInput(f"reference {ref.id} has no stored samples")
+    with np.load(io.BytesIO(ref.samples_npz), allow_pickle=False) as z:
+        t, x = np.asarray(z["t_s"], dtype=float), np.asarray(z["x_m"], dtype=float)
+    bw = float(ref.bandwidth_hz or DEFAULT_BANDWIDTH_HZ)
+    return ActuatorSource(SampledDisplacement(t, x[:, 0], bw)), ActuatorSource(
+        SampledDisplacement(t, x[:, 1], bw)
+    )
+
+
+def _rear_delay(
+    session: Session, body: ReferenceCreate, front: Fit, env: RigEnvelope
+) -> tuple[float, float | None]:
+    """(delay [s], speed used [m/s] or None)."""
+    if body.delay_s is not None:
+        return float(body.delay_s), body.speed_m_s
+    if body.rear_fit_id is not None:
+        return 0.0, body.speed_m_s
+    speed = body.speed_m_s
+    if speed is None:
+        recording = session.get(Recording, front.recording_id)
+        speed = recording.speed_m_s if recording is not None else None
+    if speed is None:
+        raise BadInput(
+            "the rear delay is unknown: give delay_s (the paper used 0.1 s), speed_m_s, or a rear_fit_id "
+            f"(recording {front.recording_id} has no speed)"
+        )
+    return env.rear_delay_s(float(speed)), float(speed)
+
+
+# ---- create ----------------------------------------------------------------------------------------------
+
+
+def create_from_fits(session: Session, body: ReferenceCreate) -> RigReference:
+    """Shape and store a reference from fits; BadInput (422) with the reason if it cannot be made safe."""
+    env = _envelope(session, body.rig_id, body.envelope)
+    front_fit = _fit(session, body.front_fit_id)
+    rear_fit = _fit(session, body.rear_fit_id) if body.rear_fit_id is not None else None
+    if rear_fit is not None and rear_fit.recording_id != front_fit.recording_id:
+        raise BadInput(
+            f"front fit {front_fit.id} and rear fit {rear_fit.id} come from different recordings "
+            f"({front_fit.recording_id}, {rear_fit.recording_id}); two-channel references need one time base"
+        )
+    delay, speed = _rear_delay(session, body, front_fit, env)
+    draft = RigReference(
+        front_fit_id=front_fit.id, rear_fit_id=rear_fit.id if rear_fit else None, rear_delay_s=delay
+    )
+    front, rear = _fit_actuators(session, draft)
+    shaped = shape_reference(front, rear, env, _options(body))
+    name = body.name or _default_name(front_fit, rear_fit, delay)
+    row = RigReference(
+        name=name,
+        kind="fits",
+        front_fit_id=front_fit.id,
+        rear_fit_id=rear_fit.id if rear_fit else None,
+        rear_delay_s=delay,
+        speed_m_s=speed,
+        envelope=env.to_dict(),
+        options=_shaping_dict(body),
+        parameters=shaped.parameters(),
+        usage=_usage_dict(shaped),
+        duration_s=shaped.duration_s,
+    )
+    return repository.add(session, row)
+
+
+def _default_name(front: Fit, rear: Fit | None, delay: float) -> str:
+    if rear is None:
+        return f"{front.channel_name} (fit {front.id}), rear +{delay * 1000:.0f} ms"
+    return f"{front.channel_name} / {rear.channel_name} (fits {front.id}, {rear.id})"
+
+
+def _usage_dict(shaped: ShapedReference) -> dict[str, Any]:
+    assert shaped.usage is not None
+    return shaped.usage.to_dict()
+
+
+def create_from_upload(
+    session: Session,
+    data: bytes,
+    *,
+    filename: str | None,
+    name: str | None,
+    shaping: ShapingFields,
+    envelope: EnvelopeOverrides,
+    rig_id: int | None = None,
+    bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ,
+) -> RigReference:
+    """Shape and store a reference from a displacement CSV (t [s], x_front [m], x_rear [m])."""
+    env = _envelope(session, rig_id, envelope)
+    table = read_displacement_csv(data)
+    if table.t_s.size > MAX_UPLOAD_SAMPLES:
+        raise BadInput(f"the CSV has {table.t_s.size} rows; at most {MAX_UPLOAD_SAMPLES} are accepted")
+    if not (math.isfinite(bandwidth_hz) and bandwidth_hz > 0):
+        raise BadInput(f"bandwidth_hz must be > 0, got {bandwidth_hz!r}")
+    f, r = table.sources(bandwidth_hz)
+    shaped = shape_reference(ActuatorSource(f), ActuatorSource(r), env, _options(shaping))
+    row = RigReference(
+        name=name or (filename or "uploaded reference"),
+        kind="upload",
+        front_fit_id=None,
+        rear_fit_id=None,
+        rear_delay_s=0.0,
+        speed_m_s=None,
+        envelope=env.to_dict(),
+        options=_shaping_dict(shaping),
+        parameters=shaped.parameters(),
+        usage=_usage_dict(shaped),
+        duration_s=shaped.duration_s,
+        bandwidth_hz=float(bandwidth_hz),
+        source_filename=filename,
+        samples_npz=_table_npz(table),
+    )
+    return repository.add(session, row)
+
+
+def _table_npz(table: DisplacementTable) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, t_s=table.t_s, x_m=table.x_m)
+    return buf.getvalue()
+
+
+# ---- read, sample, delete -----------------------------------------------------------------------------
+
+
+def get_reference(session: Session, reference_id: int) -> RigReference:
+    row = repository.get(session, reference_id)
+    if row is None:
+        raise NotFound(f"reference {reference_id} not found")
+    return row
+
+
+def recording_id_of(session: Session, row: RigReference) -> int | None:
+    if row.front_fit_id is None:
+        return None
+    fit = session.get(Fit, row.front_fit_id)
+    return fit.recording_id if fit is not None else None
+
+
+def to_read(session: Session, row: RigReference) -> ReferenceRead:
+    return ReferenceRead(
+        id=row.id,
+        name=row.name,
+        kind=row.kind,
+        front_fit_id=row.front_fit_id,
+        rear_fit_id=row.rear_fit_id,
+        recording_id=recording_id_of(session, row),
+        rear_delay_s=row.rear_delay_s,
+        speed_m_s=row.speed_m_s,
+        duration_s=row.duration_s,
+        envelope=row.envelope,
+        options=row.options,
+        parameters=row.parameters,
+        usage=row.usage,
+        bandwidth_hz=row.bandwidth_hz,
+        source_filename=row.source_filename,
+        created_at=row.created_at,
+    )
+
+
+def list_references(
+    session: Session, *, offset: int, limit: int, fit_id: int | None = None, kind: str | None = None
+) -> ReferenceList:
+    rows, total = repository.page(session, offset=offset, limit=limit, fit_id=fit_id, kind=kind)
+    return ReferenceList(items=[to_read(session, r) for r in rows], total=total, offset=offset, limit=limit)
+
+
+def shaped_reference(session: Session, reference_id: int) -> ShapedReference:
+    """Rebuild the stored reference exactly (same sources, same stored parameters); cached per process."""
+    head = get_reference(session, reference_id)
+    key = (str(session.get_bind().engine.url), head.id, head.created_at.isoformat())
+    with _cache_lock:
+        if key in _cache:
+            _cache.move_to_end(key)
+            return _cache[key]
+    row = repository.get(session, reference_id, with_samples=True)
+    assert row is not None
+    front, rear = _upload_actuators(row) if row.kind == "upload" else _fit_actuators(session, row)
+    shaped = ShapedReference.rebuild(
+        front, rear, RigEnvelope.from_dict(row.envelope), row.parameters, ReferenceUsage.from_dict(row.usage)
+    )
+    with _cache_lock:
+        _cache[key] = shaped
+        while len(_cache) > _CACHE_SIZE:
+            _cache.popitem(last=False)
+    return shaped
+
+
+def sample_reference(
+    session: Session,
+    reference_id: int,
+    *,
+    rate_hz: float,
+    start_s: float | None,
+    end_s: float | None,
+    max_samples: int,
+) -> ReferenceSamples:
+    shaped = shaped_reference(session, reference_id)
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise BadInput(f"rate must be > 0 Hz, got {rate_hz!r}")
+    lo = 0.0 if start_s is None else max(start_s, 0.0)
+    hi = shaped.duration_s + 1.0 / rate_hz if end_s is None else min(end_s, shaped.duration_s + 1.0 / rate_hz)
+    expected = (hi - lo) * rate_hz + 1
+    if expected > max_samples:
+        raise BadInput(
+            f"{expected:.0f} samples requested; at most {max_samples} per response here: "
+            "request a range with start and end (or format=npz)"
+        )
+    return shaped.sample(rate_hz, start_s, end_s)
+
+
+def delete_reference(session: Session, reference_id: int) -> None:
+    row = get_reference(session, reference_id)
+    found = foreign_key_dependents(session, "rig_references", row.id)
+    if found:
+        raise Conflict(f"reference {row.id} is used by {describe(found)}; delete those first")
+    _forget(row.id)
+    repository.delete(session, row)
+
+
+def _forget(reference_id: int) -> None:
+    with _cache_lock:
+        for key in [k for k in _cache if k[1] == reference_id]:
+            del _cache[key]
+
+
+def references_of_fit(session: Session, fit_id: int) -> Sequence[RigReference]:
+    rows, _ = repository.page(session, offset=0, limit=1000, fit_id=fit_id)
+    return rows
