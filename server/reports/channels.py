@@ -1,59 +1,74 @@
-"""Flatten a run recording into named 1-D channels (with units) for CSV and RPC III downloads."""
+"""A run recording as named, uniformly sampled channels, exported with the recordings' CSV and
+RPC III writers (`server.recordings.export`), so every download in RoadLab has one format."""
 
 from __future__ import annotations
 
-import csv
-import io
-from dataclasses import dataclass
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
+from server.errors import BadInput
+from server.recordings.export import csv_chunks, write_rpc3
+from server.recordings.readers.types import ParsedChannel
 from server.signal.run_recording import ACTUATORS, RunRecording
 
-# recording field -> (channel stem, unit suffix, unit); channel name = f"{stem}_{actuator}_{suffix}"
+DEFAULT_RATE_HZ = 1000.0  # assumed loop rate when a recording has fewer than two ticks [Hz]
+
+# recording field -> (channel stem, unit); channel name = f"{stem}_{actuator}"
 _FIELDS = (
-    ("ref_x_m", "ref_x", "m", "m"),
-    ("ref_v_m_s", "ref_v", "m_s", "m/s"),
-    ("ref_a_m_s2", "ref_a", "m_s2", "m/s^2"),
-    ("x_m", "x", "m", "m"),
-    ("p_a_pa", "p_a", "pa", "Pa"),
-    ("p_b_pa", "p_b", "pa", "Pa"),
-    ("u_v", "u", "v", "V"),
+    ("ref_x_m", "ref_x", "m"),
+    ("ref_v_m_s", "ref_v", "m/s"),
+    ("ref_a_m_s2", "ref_a", "m/s^2"),
+    ("x_m", "x", "m"),
+    ("p_a_pa", "p_a", "Pa"),
+    ("p_b_pa", "p_b", "Pa"),
+    ("u_v", "u", "V"),
 )
 
 
-@dataclass(frozen=True)
-class Channel:
-    name: str
-    unit: str
-    values: NDArray[np.float64]  # (N,)
+def _channel(name: str, unit: str, samples: np.ndarray, rate_hz: float, start_s: float) -> ParsedChannel:
+    return ParsedChannel(
+        name=name,
+        unit=unit,
+        original_unit=unit,
+        unit_known=True,
+        sample_rate_hz=rate_hz,
+        samples=np.asarray(samples, dtype=np.float64),
+        start_s=start_s,
+    )
 
 
-def recording_channels(rec: RunRecording) -> list[Channel]:
-    """Every recorded series as its own channel (time excluded), plus the error e = x_ref - x."""
-    out: list[Channel] = []
-    for field, stem, suffix, unit in _FIELDS:
+def recording_channels(rec: RunRecording) -> list[ParsedChannel]:
+    """Every recorded series per actuator, the error e = x_ref - x, and the estimates theta.
+
+    The loop ticks are uniform, so channels carry a rate (1 / median tick) and a start time.
+    """
+    rate = float(1.0 / np.median(np.diff(rec.t_s))) if rec.n > 1 else DEFAULT_RATE_HZ
+    start = float(rec.t_s[0]) if rec.n else 0.0
+    out: list[ParsedChannel] = []
+    for field, stem, unit in _FIELDS:
         data = getattr(rec, field)
-        for i, act in enumerate(ACTUATORS):
-            out.append(Channel(f"{stem}_{act}_{suffix}", unit, data[:, i]))
+        out.extend(
+            _channel(f"{stem}_{act}", unit, data[:, i], rate, start) for i, act in enumerate(ACTUATORS)
+        )
     err = rec.error_m
-    for i, act in enumerate(ACTUATORS):
-        out.append(Channel(f"e_{act}_m", "m", err[:, i]))
+    out.extend(_channel(f"e_{act}", "m", err[:, i], rate, start) for i, act in enumerate(ACTUATORS))
     for p, name in enumerate(rec.theta_names):
-        for i, act in enumerate(ACTUATORS):
-            out.append(Channel(f"theta_{name}_{act}", "1", rec.theta[:, i, p]))
+        out.extend(
+            _channel(f"theta_{name}_{act}", "1", rec.theta[:, i, p], rate, start)
+            for i, act in enumerate(ACTUATORS)
+        )
     return out
 
 
-def recording_csv(rec: RunRecording) -> bytes:
-    """CSV: header `t_s,<channel>...` then one row per loop tick (repr-exact floats)."""
-    channels = recording_channels(rec)
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["t_s", *(c.name for c in channels)])
-    if rec.n:
-        table = np.column_stack([rec.t_s, *(c.values for c in channels)])
-        for row in table:
-            writer.writerow([repr(float(v)) for v in row])
-    return buf.getvalue().encode()
+def recording_csv(rec: RunRecording) -> Iterator[bytes]:
+    """CSV chunks: header `t [s],ref_x_front [m],...` then one row per loop tick."""
+    return csv_chunks(recording_channels(rec))
+
+
+def recording_rpc3(rec: RunRecording) -> Path:
+    """An RPC III file (float32) in a temporary path the caller deletes."""
+    if rec.n < 2:
+        raise BadInput("the run recorded fewer than two samples; there is nothing to export as RPC III")
+    return write_rpc3(recording_channels(rec))

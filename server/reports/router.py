@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Any, Literal
 
 from fastapi import APIRouter, Query, Response
+from fastapi.responses import StreamingResponse
 
 from server.db import SessionDep
 from server.reports import service
-from server.reports.channels import recording_csv
+from server.reports.channels import recording_csv, recording_rpc3
 
 router = APIRouter(tags=["reports"])
 
@@ -26,17 +27,21 @@ def run_report(run_id: int, session: SessionDep) -> dict[str, Any]:
     responses={200: {"content": {"text/csv": {}, "application/octet-stream": {}}}},
 )
 def run_channels(run_id: int, session: SessionDep, format: Literal["csv", "rpc3"] = Query("csv")) -> Response:
+    """Recorded channels (reference, positions, pressures, commands, errors, estimates), SI units."""
     run, recording = service.run_recording(session, run_id)
     if format == "csv":
-        return Response(
+        return StreamingResponse(
             recording_csv(recording),
             media_type="text/csv",
             headers={"Content-Disposition": f'attachment; filename="run-{run.id}.csv"'},
         )
-    from server.reports.rpc3_export import recording_rpc3
-
+    path = recording_rpc3(recording)
+    try:
+        data = path.read_bytes()
+    finally:
+        path.unlink(missing_ok=True)
     return Response(
-        recording_rpc3(recording, title=f"RoadLab run {run.id}"),
+        data,
         media_type="application/octet-stream",
         headers={"Content-Disposition": f'attachment; filename="run-{run.id}.rsp"'},
     )
