@@ -115,8 +115,10 @@ class WorkerClient:
                 problem = f"HTTP {resp.status_code}: {_detail(resp)}"
             delay = next(delays)
             limit = deadline() if deadline else float("inf")
-            if time.monotonic() + delay > limit:
+            remaining = limit - time.monotonic()
+            if remaining <= 0.0:
                 raise GaveUp(f"{what}: no answer before the deadline after {attempt} attempts ({problem})")
+            delay = min(delay, remaining)  # one last attempt right at the deadline
             if stoppable and self.stop.is_set():
                 raise GaveUp(f"{what}: worker stopping ({problem})")
             log.warning("%s failed (%s); retrying in %.2f s", what, problem, delay)
