@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import io
+import sys
 import warnings
+from collections.abc import Iterator
 from typing import IO, Any
 
 import numpy as np
@@ -21,24 +25,48 @@ def read_mdf(fh: IO[bytes]) -> tuple[list[ParsedChannel], dict[str, Any]]:
     Non-numeric channels (text, byte arrays, structures, value-to-text conversions) are left
     out and listed in ``metadata["skipped_channels"]`` with the reason.
     """
-    try:
-        from asammdf import MDF
+    from asammdf import MDF
 
-        if not isinstance(fh, (io.BytesIO, io.BufferedReader, io.BufferedRandom)):
-            # asammdf only takes real files and BytesIO (not e.g. SpooledTemporaryFile)
-            fh.seek(0)
-            fh = io.BytesIO(fh.read())
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            mdf = MDF(fh)
-    except BadInput:
-        raise
-    except Exception as exc:  # asammdf raises many types on corrupt input
-        raise BadInput(f"not a readable MDF file: {exc.__class__.__name__}: {exc}") from None
+    if not isinstance(fh, (io.BytesIO, io.BufferedReader, io.BufferedRandom)):
+        # asammdf only takes real files and BytesIO (not e.g. SpooledTemporaryFile)
+        fh.seek(0)
+        fh = io.BytesIO(fh.read())
+    reason = None
+    with _quiet_failed_mdf_cleanup():
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                mdf = MDF(fh)
+        except Exception as exc:  # asammdf raises many types on corrupt input
+            reason = f"not a readable MDF file: {exc.__class__.__name__}: {exc}"
+        if reason is not None:
+            gc.collect()
+    if reason is not None:
+        raise BadInput(reason)
     try:
         return _channels(mdf)
     finally:
         mdf.close()
+
+
+@contextlib.contextmanager
+def _quiet_failed_mdf_cleanup() -> Iterator[None]:
+    """A failed ``MDF(...)`` leaves a half-built object whose ``__del__`` raises AttributeError
+    when it is freed (at once or by the garbage collector). Swallow exactly that report while
+    we free it; every other unraisable exception goes to the previous hook."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        obj = getattr(unraisable, "object", None)
+        if isinstance(unraisable.exc_value, AttributeError) and "__del__" in getattr(obj, "__qualname__", ""):
+            return
+        previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
 
 
 def _channels(mdf: Any) -> tuple[list[ParsedChannel], dict[str, Any]]:

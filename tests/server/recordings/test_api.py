@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 from pathlib import Path
 
@@ -406,10 +407,8 @@ def test_client_disconnect_mid_stream_leaves_nothing(client) -> None:  # type: i
             "server": ("testserver", 80),
             "root_path": "",
         }
-        try:
+        with contextlib.suppress(ConnectionResetError):
             await client.app(scope, receive, send)
-        except ConnectionResetError:
-            pass
 
     anyio.run(run, True)
     starts = [m for m in sent if m["type"] == "http.response.start"]
