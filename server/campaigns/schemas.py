@@ -19,10 +19,12 @@ class BlockCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     reference_id: int
-    repetitions: int | None = Field(None, ge=1, le=1_000_000)
-    duration_s: float | None = Field(None, gt=0, le=1e8, description="total run time of the block [s]")
+    repetitions: int | None = Field(default=None, ge=1, le=1_000_000)
+    duration_s: float | None = Field(
+        default=None, gt=0, le=1e8, description="total run time of the block [s]"
+    )
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
-    limits: RigLimitOverrides = Field(default_factory=RigLimitOverrides)
+    limits: RigLimitOverrides = Field(default_factory=lambda: RigLimitOverrides())
 
     @model_validator(mode="after")
     def _one_of(self) -> BlockCreate:
@@ -37,8 +39,10 @@ class CampaignCreate(BaseModel):
     name: str = Field(min_length=1, max_length=200)
     rig_id: int
     blocks: list[BlockCreate] = Field(min_length=1, max_length=1000)
-    start_at: datetime | None = Field(None, description="UTC start time; null = as soon as the rig is free")
-    priority: int = Field(0, ge=-1000, le=1000)
+    start_at: datetime | None = Field(
+        default=None, description="UTC start time; null = as soon as the rig is free"
+    )
+    priority: int = Field(default=0, ge=-1000, le=1000)
 
     @field_validator("start_at")
     @classmethod

@@ -26,11 +26,11 @@ class RigGeometry(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    wheelbase_m: float = Field(1.145, gt=0, le=5.0, description="front-to-rear actuator distance [m]")
-    stroke_m: float = Field(0.125, gt=0, le=2.0, description="cylinder stroke [m]")
-    mid_stroke_m: float = Field(0.0625, ge=0, description="actuator position of reference zero [m]")
-    piston_diameter_m: float = Field(0.080, gt=0, le=1.0, description="bore [m]")
-    rod_diameter_m: float = Field(0.056, gt=0, le=1.0, description="rod diameter [m]")
+    wheelbase_m: float = Field(default=1.145, gt=0, le=5.0, description="front-to-rear actuator distance [m]")
+    stroke_m: float = Field(default=0.125, gt=0, le=2.0, description="cylinder stroke [m]")
+    mid_stroke_m: float = Field(default=0.0625, ge=0, description="actuator position of reference zero [m]")
+    piston_diameter_m: float = Field(default=0.080, gt=0, le=1.0, description="bore [m]")
+    rod_diameter_m: float = Field(default=0.056, gt=0, le=1.0, description="rod diameter [m]")
 
     @model_validator(mode="after")
     def _consistent(self) -> RigGeometry:
@@ -54,26 +54,34 @@ class RigLimits(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    stroke_margin_m: float = Field(0.005, ge=0, description="keep-out at each stroke end [m]")
+    stroke_margin_m: float = Field(default=0.005, ge=0, description="keep-out at each stroke end [m]")
     max_velocity_m_s: float = Field(
-        _HYDRAULICS.max_velocity_m_s, gt=0, description="largest reference velocity [m/s]"
+        default=_HYDRAULICS.max_velocity_m_s, gt=0, description="largest reference velocity [m/s]"
     )
     max_acceleration_m_s2: float = Field(
-        _HYDRAULICS.max_acceleration_m_s2, gt=0, description="largest reference acceleration [m/s^2]"
+        default=_HYDRAULICS.max_acceleration_m_s2, gt=0, description="largest reference acceleration [m/s^2]"
     )
-    following_error_m: float = Field(0.03, gt=0, description="largest |x_ref - x| before a trip [m]")
-    pressure_max_pa: float = Field(23.1e6, gt=0, description="largest chamber pressure [Pa]")
+    following_error_m: float = Field(default=0.03, gt=0, description="largest |x_ref - x| before a trip [m]")
+    pressure_max_pa: float = Field(default=23.1e6, gt=0, description="largest chamber pressure [Pa]")
     # Optional supervisor tunables (rig_worker/safety/config.py); null = the supervisor's default.
-    u_sat_v: float | None = Field(None, gt=0, description="command magnitude counted as saturated [V]")
-    saturation_max_s: float | None = Field(None, gt=0, description="longest continuous saturation [s]")
-    fade_s: float | None = Field(None, gt=0, description="fade-out duration after a trip [s]")
-    stuck_s: float | None = Field(None, gt=0, description="unchanged feedback this long = stuck [s]")
-    sensor_range_m: float | None = Field(None, gt=0, description="plausible reading beyond the stroke [m]")
-    pressure_sensor_max_pa: float | None = Field(None, gt=0, description="plausible pressure reading [Pa]")
-    stuck_velocity_m_s: float | None = Field(
-        None, gt=0, description="reference speed above which stuck counts [m/s]"
+    u_sat_v: float | None = Field(
+        default=None, gt=0, description="command magnitude counted as saturated [V]"
     )
-    link_timeout_s: float | None = Field(None, gt=0, description="rig-link watchdog [s]")
+    saturation_max_s: float | None = Field(
+        default=None, gt=0, description="longest continuous saturation [s]"
+    )
+    fade_s: float | None = Field(default=None, gt=0, description="fade-out duration after a trip [s]")
+    stuck_s: float | None = Field(default=None, gt=0, description="unchanged feedback this long = stuck [s]")
+    sensor_range_m: float | None = Field(
+        default=None, gt=0, description="plausible reading beyond the stroke [m]"
+    )
+    pressure_sensor_max_pa: float | None = Field(
+        default=None, gt=0, description="plausible pressure reading [Pa]"
+    )
+    stuck_velocity_m_s: float | None = Field(
+        default=None, gt=0, description="reference speed above which stuck counts [m/s]"
+    )
+    link_timeout_s: float | None = Field(default=None, gt=0, description="rig-link watchdog [s]")
 
 
 class RigLimitOverrides(BaseModel):
@@ -81,11 +89,11 @@ class RigLimitOverrides(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    stroke_margin_m: float | None = Field(None, ge=0)
-    max_velocity_m_s: float | None = Field(None, gt=0)
-    max_acceleration_m_s2: float | None = Field(None, gt=0)
-    following_error_m: float | None = Field(None, gt=0)
-    pressure_max_pa: float | None = Field(None, gt=0)
+    stroke_margin_m: float | None = Field(default=None, ge=0)
+    max_velocity_m_s: float | None = Field(default=None, gt=0)
+    max_acceleration_m_s2: float | None = Field(default=None, gt=0)
+    following_error_m: float | None = Field(default=None, gt=0)
+    pressure_max_pa: float | None = Field(default=None, gt=0)
 
 
 def _check_address(value: str | None) -> str | None:
@@ -115,16 +123,17 @@ class RigCreate(BaseModel):
 
     name: str = Field(min_length=1, max_length=200)
     kind: RigKind = "sim"
-    description: str = Field("", max_length=2000)
-    geometry: RigGeometry = Field(default_factory=RigGeometry)
-    limits: RigLimits = Field(default_factory=RigLimits)
+    description: str = Field(default="", max_length=2000)
+    geometry: RigGeometry = Field(default_factory=lambda: RigGeometry())
+    limits: RigLimits = Field(default_factory=lambda: RigLimits())
     plant: PlantOptions = Field(
-        None, description="sim only: true plant parameters for the simulator (SI), passed through"
+        default=None, description="sim only: true plant parameters for the simulator (SI), passed through"
     )
     imperfections: PlantOptions = Field(
-        None, description="sim only: e.g. bulk_modulus_factor, valve_gain_factor, seed; passed through"
+        default=None,
+        description="sim only: e.g. bulk_modulus_factor, valve_gain_factor, seed; passed through",
     )
-    link_address: LinkAddress = Field(None, description="udp only: rig link address host:port")
+    link_address: LinkAddress = Field(default=None, description="udp only: rig link address host:port")
 
     @field_validator("name")
     @classmethod
@@ -160,8 +169,8 @@ class RigUpdate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    name: str | None = Field(None, min_length=1, max_length=200)
-    description: str | None = Field(None, max_length=2000)
+    name: str | None = Field(default=None, min_length=1, max_length=200)
+    description: str | None = Field(default=None, max_length=2000)
     geometry: RigGeometry | None = None
     limits: RigLimits | None = None
     plant: PlantOptions = None

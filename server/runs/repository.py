@@ -166,4 +166,4 @@ def finished_run_spans(session: Session, rig_id: int) -> Sequence[tuple[datetime
             Run.rig_id == rig_id, Run.started_at.is_not(None), Run.finished_at.is_not(None)
         )
     ).all()
-    return [(r[0], r[1]) for r in rows]
+    return [(r[0], r[1]) for r in rows if r[0] is not None and r[1] is not None]

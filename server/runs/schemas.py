@@ -39,10 +39,10 @@ class RunCreate(BaseModel):
     rig_id: int
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
     limits: RigLimitOverrides = Field(
-        default_factory=RigLimitOverrides, description="tighten the rig's limits"
+        default_factory=lambda: RigLimitOverrides(), description="tighten the rig's limits"
     )
-    priority: int = Field(0, ge=-1000, le=1000, description="higher runs first")
-    not_before: datetime | None = Field(None, description="not claimable before this UTC time")
+    priority: int = Field(default=0, ge=-1000, le=1000, description="higher runs first")
+    not_before: datetime | None = Field(default=None, description="not claimable before this UTC time")
 
     @field_validator("not_before")
     @classmethod
@@ -57,9 +57,9 @@ class RunProgress(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    fraction: float = Field(0.0, ge=0.0, le=1.0)
-    elapsed_s: float = Field(0.0, ge=0.0)
-    eta_s: float | None = Field(None, ge=0.0)
+    fraction: float = Field(default=0.0, ge=0.0, le=1.0)
+    elapsed_s: float = Field(default=0.0, ge=0.0)
+    eta_s: float | None = Field(default=None, ge=0.0)
     metrics: dict[str, Any] = Field(default_factory=dict)
 
 

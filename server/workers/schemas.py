@@ -16,9 +16,9 @@ class WorkerRegister(BaseModel):
 
     rig_name: str = Field(min_length=1, max_length=200)
     rig_kind: RigKind
-    hostname: str = Field("", max_length=255)
+    hostname: str = Field(default="", max_length=255)
     pid: int | None = None
-    software_version: str = Field("", max_length=100)
+    software_version: str = Field(default="", max_length=100)
 
 
 class WorkerRegistered(BaseModel):
@@ -63,7 +63,7 @@ class SafetyEvent(BaseModel):
 
     code: int
     name: str
-    actuator: int | None = Field(None, description="0 front, 1 rear, -1 or null: both / not specific")
+    actuator: int | None = Field(default=None, description="0 front, 1 rear, -1 or null: both / not specific")
     t_s: float | None = None
     value: float | None = None
     message: str = ""
@@ -74,7 +74,7 @@ class ResultMeta(BaseModel):
 
     lease_token: str = Field(min_length=1, max_length=64)
     status: Literal["completed", "failed", "aborted"]
-    reason: str | None = Field(None, max_length=4000)
+    reason: str | None = Field(default=None, max_length=4000)
     safety_events: list[SafetyEvent] = Field(default_factory=list)
     live_metrics: dict[str, Any] = Field(default_factory=dict)
 

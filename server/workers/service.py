@@ -57,7 +57,12 @@ def register(session: Session, body: WorkerRegister) -> WorkerRegistered:
             )
         try:
             with session.begin_nested():  # another worker may be creating the same rig right now
-                rig = create_rig(session, RigCreate(name=name, kind="sim", description="created by a worker"))
+                rig = create_rig(
+                    session,
+                    RigCreate.model_validate(
+                        {"name": name, "kind": "sim", "description": "created by a worker"}
+                    ),
+                )
         except IntegrityError:
             rig = _rig_by_name(session, name)
             if rig is None:
