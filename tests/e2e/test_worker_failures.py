@@ -39,7 +39,7 @@ def test_kill_9_mid_run_interrupts_within_the_lease_and_pauses_the_campaign(lab_
     )
     worker = lab.worker(rig, "--real-time")
     run = wait_for(
-        lambda: lab.api.get("/api/campaigns/%d" % campaign["id"])["progress"]["current_run_id"], 60, "a run"
+        lambda: lab.api.get(f"/api/campaigns/{campaign['id']}")["progress"]["current_run_id"], 60, "a run"
     )
     _under_way(lab, run, 0.1)
     worker.proc.kill()  # SIGKILL: no fade, no upload, no goodbye
