@@ -141,8 +141,11 @@ def analyse_time(time_s: np.ndarray) -> TimeQuality:
     residual_max = float(np.max(np.abs(residual)))
     uniform = n_dup == 0 and gap_idx.size == 0 and residual_max <= UNIFORM_RESIDUAL_FRACTION * dt_mean
     rate = 1.0 / dt_mean if uniform else 1.0 / dt_median
-    if abs(rate - round(rate)) < 1e-9 * rate:
-        rate = float(round(rate))  # 99.99999999998576 Hz from float timestamps is 100 Hz
+    # Printed timestamps are rounded; when an integer rate lies within what that rounding
+    # allows (span error <= 2 x residual), take it: "%.6f" times at 256 Hz give 255.99999 Hz.
+    rate_tol = rate * 2.0 * max(residual_max, 1e-12 * span) / span
+    if uniform and abs(rate - round(rate)) <= rate_tol:
+        rate = float(round(rate))
     return TimeQuality(
         uniform=bool(uniform),
         sample_rate_hz=float(rate),

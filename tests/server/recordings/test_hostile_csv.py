@@ -8,8 +8,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 VALID = b"time [s],az [g],ay\n0,0.1,1\n0.01,0.2,2\n0.02,0.3,3\n0.03,0.4,4\n"
-ALPHABET = st.sampled_from(list(',;\t|"\n\r #.-+eE0123456789') + ["nan", "inf", "1e999", "\ufeff", "\x00", "\u00e9", "t", "[g]"])
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+ALPHABET = st.sampled_from(
+    list(',;\t|"\n\r #.-+eE0123456789') + ["nan", "inf", "1e999", "\ufeff", "\x00", "\u00e9", "t", "[g]"]
+)
+SETTINGS = settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 
 
 @st.composite
@@ -60,7 +64,10 @@ def test_random_text_never_5xx(client, text: str) -> None:  # type: ignore[no-un
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(blob=st.binary(min_size=0, max_size=2000), name=st.sampled_from(["x.csv", "x.rsp", "x.mf4", "x.mat", "x.tsv"]))
+@given(
+    blob=st.binary(min_size=0, max_size=2000),
+    name=st.sampled_from(["x.csv", "x.rsp", "x.mf4", "x.mat", "x.tsv"]),
+)
 def test_random_bytes_in_any_format_never_5xx(client, blob: bytes, name: str) -> None:  # type: ignore[no-untyped-def]
     _assert_clean(_post(client, blob, name))
 
