@@ -9,8 +9,9 @@ Two methods, both returning a :class:`HarmonicFit` whose ``series`` is a
   orthogonal matching pursuit (NOMP, Mamandipoor, Ramasamy and Madhow 2016):
 
   1. pick the residual's largest peak on a zero-padded FFT (``oversample`` x finer grid) inside the band;
-  2. refine that frequency by Newton's method on the residual's periodogram |R(w)|^2,
-     R(w) = sum_n r_n exp(-i w t_n) evaluated as a DTFT at a point in O(N) (golden-section
+  2. refine that frequency by Newton's method on the residual's least-squares projection
+     energy onto {cos w t, sin w t} (exact for a real tone, unlike the periodogram), evaluated
+     with its first two w-derivatives from DTFT moments at a point in O(N) (golden-section
      search takes over when the curvature is not that of a maximum);
   3. re-fit all amplitudes jointly by least squares (normal equations of the sinusoid columns,
      updated incrementally: adding a frequency costs O(N K), not a new factorisation of N x 2K);
@@ -42,7 +43,7 @@ from scipy import linalg
 from threadpoolctl import ThreadpoolController
 
 from server.errors import BadInput
-from server.signal._dtft import _dtft_moments
+from server.signal._dtft import _cos_sin_into, _projection_energy
 from server.signal.harmonic import HarmonicSeries
 
 Method = Literal["estimated", "fft-bins"]
@@ -324,6 +325,7 @@ class _IncrementalLeastSquares:
 
     def __init__(self, tt: NDArray[np.float64], y: NDArray[np.float64], k_max: int) -> None:
         self.tt = tt
+        self.dt = float(tt[-1] / (tt.size - 1))  # columns are built on the uniform grid n * dt
         self.y = y
         self.ss_tot = float(np.sum((y - y.mean()) ** 2))
         self.basis = np.empty((2 * k_max, tt.size))
@@ -343,9 +345,7 @@ class _IncrementalLeastSquares:
 
     def set_basis(self, j: int, w: float) -> NDArray[np.float64]:
         """Replace column pair j by frequency w (rad/s) without touching the Gram matrix; returns the pair."""
-        phase = w * self.tt
-        self.basis[2 * j] = np.cos(phase)
-        self.basis[2 * j + 1] = np.sin(phase)
+        _cos_sin_into(w, self.dt, self.basis[2 * j], self.basis[2 * j + 1])
         self.omegas_buf[j] = w
         return self.basis[2 * j : 2 * j + 2]
 
@@ -381,11 +381,19 @@ class _IncrementalLeastSquares:
         r = self.residual()
         return 1.0 - float(r @ r) / self.ss_tot if self.ss_tot > 0 else 1.0
 
-    def exact_refit(self) -> None:
-        """Final amplitudes by a pivoted-QR solve of the design matrix, immune to Gram rounding."""
+    def polish(self) -> None:
+        """One step of iterative refinement of the normal-equation solution (removes Gram rounding)."""
         m = 2 * self.count
         if m:
-            self.coef = linalg.lstsq(self.basis[:m].T, self.y, check_finite=False, lapack_driver="gelsy")[0]
+            correction = self.basis[:m] @ self.residual()
+            try:
+                self.coef = self.coef + linalg.cho_solve(
+                    linalg.cho_factor(self.gram[:m, :m], check_finite=False), correction, check_finite=False
+                )
+            except linalg.LinAlgError:
+                self.coef = linalg.lstsq(self.basis[:m].T, self.y, check_finite=False, lapack_driver="gelsy")[
+                    0
+                ]
 
 
 class _Refiner:
@@ -408,22 +416,19 @@ class _Refiner:
         self.min_separation_w = min_separation_w
 
     def power(self, r: NDArray[np.float64], w: float) -> float:
-        x0r, x0i = _dtft_moments(r, w, self.dt)[:2]
-        return x0r * x0r + x0i * x0i
+        """Least-squares projection energy of r onto span{cos w t, sin w t} (the exact single-tone objective)."""
+        return _projection_energy(r, w, self.dt)[0]
 
-    def refine(
-        self, r: NDArray[np.float64], w: float, others: NDArray[np.float64], steps: int | None = None
-    ) -> float:
-        """Newton on the periodogram of r starting at w (rad/s); golden section where it is not concave."""
+    def refine(self, r: NDArray[np.float64], w: float, others: NDArray[np.float64]) -> float:
+        """Newton on the projection energy E(w) of r, from w (rad/s); golden section where E is not concave.
+
+        E(w) = v^T M^-1 v with v = (sum r cos, sum r sin) and M the 2x2 Gram matrix of the pair,
+        so a real tone's own negative-frequency image does not bias the estimate (as it does
+        for the plain periodogram).
+        """
         start = w
-        for _ in range(self.newton_steps if steps is None else steps):
-            x0r, x0i, x1r, x1i, x2r, x2i = _dtft_moments(r, w, self.dt)
-            # R = sum r e^{-iwt}: R' = -i sum t r e^{-iwt}, R'' = -sum t^2 r e^{-iwt}
-            d0 = complex(x0r, x0i)
-            d1c = -1j * complex(x1r, x1i)
-            d2c = -complex(x2r, x2i)
-            g = 2.0 * (d1c * d0.conjugate()).real
-            h = 2.0 * (abs(d1c) ** 2 + (d2c * d0.conjugate()).real)
+        for _ in range(self.newton_steps):
+            _, g, h = _projection_energy(r, w, self.dt)
             if h >= 0.0:  # not in a maximum's basin: bracket and search instead
                 w = self._golden(r, w)
                 break
@@ -493,7 +498,7 @@ def _finish(
     r2_vs_k: NDArray[np.float64],
     params: dict[str, Any],
 ) -> HarmonicFit:
-    ls.exact_refit()
+    ls.polish()
     fitted = ls.y - ls.residual()
     r2, rmse, mae = metrics(ls.y, fitted)
     if r2_vs_k.size:

@@ -42,7 +42,11 @@ def test_estimated_fit_recovers_off_grid_frequencies_and_amplitudes(t0: float) -
     assert fit.r2 > 0.99
     # the metrics agree with an independent evaluation of the returned series
     r2, rmse, mae = metrics(y, fit.series.acceleration(t))
-    assert fit.r2 == pytest.approx(r2, abs=1e-9) and fit.rmse == pytest.approx(rmse) and fit.mae == pytest.approx(mae)
+    assert (
+        fit.r2 == pytest.approx(r2, abs=1e-9)
+        and fit.rmse == pytest.approx(rmse)
+        and fit.mae == pytest.approx(mae)
+    )
     assert fit.rmse == pytest.approx(0.2, rel=0.1)  # what is left is the noise
 
 
@@ -154,7 +158,9 @@ def test_spectra_show_the_fitted_lines_in_physical_units() -> None:
     assert spectra.residual.max() < 0.01
     report = quality_report(t, y, fit.series, r2_vs_k=fit.r2_vs_k).to_dict()
     json.dumps(report)
-    assert report["coefficients"][0]["displacement_amplitude"] == pytest.approx(3.0 / (2 * np.pi * 5) ** 2, rel=1e-3)
+    assert report["coefficients"][0]["displacement_amplitude"] == pytest.approx(
+        3.0 / (2 * np.pi * 5) ** 2, rel=1e-3
+    )
 
 
 @pytest.mark.parametrize(
@@ -194,3 +200,27 @@ def test_belgian_block_front_channel_reaches_the_paper_quality(shared_data) -> N
     assert est.r2 >= 0.945  # paper Table 1's worst road
     assert est.r2 > base.r2 + 0.01
     assert est.rmse < base.rmse
+
+
+def test_refinement_kernels_match_slow_numpy_twins() -> None:
+    from server.signal._dtft import _cos_sin_into, _projection_energy
+
+    rng = np.random.default_rng(11)
+    n, dt = 15_360, 1.0 / FS
+    t = np.arange(n) * dt
+    r = 2 * np.cos(2 * np.pi * 3.33 * t + 0.4) + 0.3 * rng.standard_normal(n)
+    for f in (0.51, 3.3, 24.9):
+        w = 2 * np.pi * f
+        design = np.column_stack([np.cos(w * t), np.sin(w * t)])
+        projected = design @ np.linalg.lstsq(design, r, rcond=None)[0]
+        energy, grad, curv = _projection_energy(r, w, dt)
+        assert energy == pytest.approx(projected @ projected, rel=1e-9)
+        h = 1e-6
+        e_plus, g_plus, _ = _projection_energy(r, w + h, dt)
+        e_minus, g_minus, _ = _projection_energy(r, w - h, dt)
+        assert grad == pytest.approx((e_plus - e_minus) / (2 * h), rel=1e-4, abs=1e-6 * abs(energy))
+        assert curv == pytest.approx((g_plus - g_minus) / (2 * h), rel=1e-4)
+        c, s = np.empty(n), np.empty(n)
+        _cos_sin_into(w, dt, c, s)
+        np.testing.assert_allclose(c, np.cos(w * t), atol=1e-11)
+        np.testing.assert_allclose(s, np.sin(w * t), atol=1e-11)
