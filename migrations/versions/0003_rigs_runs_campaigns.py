@@ -134,6 +134,7 @@ def upgrade() -> None:
     op.create_index("ix_runs_rig_state", "runs", ["rig_id", "state"])
     op.create_index("ix_runs_campaign_state", "runs", ["campaign_id", "state"])
     op.create_index("ix_runs_reference_id", "runs", ["reference_id"])
+    op.create_index("ix_runs_state_lease", "runs", ["state", "lease_expires_at"])
     op.create_table(
         "run_results",
         sa.Column("run_id", sa.Integer(), sa.ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True),
@@ -153,6 +154,7 @@ def upgrade() -> None:
 
 def downgrade() -> None:
     op.drop_table("run_results")
+    op.drop_index("ix_runs_state_lease", table_name="runs")
     op.drop_index("ix_runs_reference_id", table_name="runs")
     op.drop_index("ix_runs_campaign_state", table_name="runs")
     op.drop_index("ix_runs_rig_state", table_name="runs")

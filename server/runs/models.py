@@ -40,6 +40,7 @@ class Run(Base):
         CheckConstraint(f"controller_kind IN ({_in(CONTROLLER_KINDS)})", name="controller_kind"),
         Index("ix_runs_rig_state", "rig_id", "state"),
         Index("ix_runs_campaign_state", "campaign_id", "state"),
+        Index("ix_runs_state_lease", "state", "lease_expires_at"),  # the reaper's scan
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
