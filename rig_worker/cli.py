@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         stream=sys.stderr,
     )
     logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request is noise
-    from rig_worker.client import WorkerClient
+    from rig_worker.client import ApiError, WorkerClient
     from rig_worker.worker import Worker, WorkerConfig
     from server import __version__
 
@@ -123,6 +123,8 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, _on_signal)
     try:
         return worker.run()
+    except ApiError as exc:  # e.g. 404 for an unknown udp rig, or this worker unknown after a DB reset
+        raise CliError(str(exc)) from None
     finally:
         client.close()
         if live_view is not None:

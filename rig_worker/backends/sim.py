@@ -156,7 +156,8 @@ class SimRigSession(RigSession):
         if self.fault is not None and self.fault.kind.startswith("pressure") and plant.pressure_noise_pa <= 0:
             raise ValueError("pressure sensor faults need a sensor with noise (pressure_noise_pa > 0)")
         seed = int(imp.get("seed", spec.run_id))
-        self.sim = SimulatedRigSession(spec.reference, plant, controller, spec.limits, seed=seed)
+        # ReferenceSamples is frozen; SimulatedRigSession only reads the arrays (its Protocol says settable)
+        self.sim = SimulatedRigSession(spec.reference, plant, controller, spec.limits, seed=seed)  # type: ignore[arg-type]
         self.dt_s = float(self.sim.dt_s)
         self.n_ticks = int(self.sim.t_s.size)
         if self.fault is not None:
@@ -252,5 +253,5 @@ class SimRigBackend(RigBackend):
         z = np.zeros((n, 2))
         ref = ReferenceSamples(t, x, z, z, z)
         for spec in (controller_from_claim("adaptive", {}), ControllerSpec(name="pid", kind="pid")):
-            session = SimulatedRigSession(ref, PlantParams(), spec)
+            session = SimulatedRigSession(ref, PlantParams(), spec)  # type: ignore[arg-type]
             session.advance(n)

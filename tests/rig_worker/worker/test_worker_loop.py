@@ -1,0 +1,221 @@
+"""The worker loop in-process against the real app (TestClient, SQLite and PostgreSQL), the REST
+client's retry rules, the live view and the CLI's refusals."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import httpx
+import numpy as np
+import pytest
+
+from rig_worker.backends.sim import SimRigBackend
+from rig_worker.client import ApiError, Backoff, GaveUp, LeaseLostError, WorkerClient
+from rig_worker.worker import Worker, WorkerConfig
+from tests.e2e.harness import reference_csv
+
+
+def _setup(client, rig_name: str, duration_s: float = 2.0, **rig_fields):
+    rig = client.post("/api/rigs", json={"name": rig_name, "kind": "sim", **rig_fields}).json()
+    resp = client.post(
+        "/api/references/upload",
+        files={"file": ("r.csv", reference_csv(duration_s), "text/csv")},
+        data={"rig_id": str(rig["id"]), "fade_s": "0.3"},
+    )
+    assert resp.status_code == 201, resp.text
+    return rig, resp.json()
+
+
+def _worker(client, rig_name: str, **cfg) -> Worker:
+    wc = WorkerClient("http://testserver", http=client, backoff=Backoff(0.01, 2.0, 0.05))
+    return Worker(WorkerConfig(rig_name=rig_name, rig_kind="sim", **cfg), SimRigBackend(), wc)
+
+
+def test_worker_executes_runs_and_its_live_metrics_match_the_servers_report(client) -> None:
+    rig, ref = _setup(client, "loop-1")
+    ids = [
+        client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]}).json()["id"]
+        for _ in range(3)
+    ]
+    worker = _worker(client, "loop-1", max_runs=3)
+    assert worker.run() == 0
+    assert [o.run_id for o in worker.outcomes] == ids  # claimed in creation order
+    assert all(o.status == "completed" and o.uploaded for o in worker.outcomes)
+    for run_id in ids:
+        run = client.get(f"/api/runs/{run_id}").json()
+        assert run["state"] == "completed"
+        report = client.get(f"/api/runs/{run_id}/report").json()
+        live = report["live_metrics"]
+        for act in ("front", "rear"):
+            # the worker's running sums over chunks vs the server's metrics from the uploaded recording
+            assert live[act]["rmse_m"] == pytest.approx(report["actuators"][act]["rmse_m"], rel=1e-9)
+            assert live[act]["max_error_m"] == pytest.approx(
+                report["actuators"][act]["max_error_m"], rel=1e-12
+            )
+            assert live[act]["u_rms_v"] == pytest.approx(report["actuators"][act]["u_rms_v"], rel=1e-9)
+        assert report["duration_s"] == pytest.approx(2.0, abs=1e-9)
+
+
+def test_operator_abort_is_seen_by_the_heartbeat_and_fades_out(client) -> None:
+    rig, ref = _setup(client, "loop-abort", duration_s=4.0)
+    run = client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]}).json()
+    worker = _worker(client, "loop-abort", max_runs=1, real_time=True)
+    t = threading.Thread(target=worker.run)
+    t.start()
+    deadline = time.monotonic() + 30
+    while client.get(f"/api/runs/{run['id']}").json()["state"] != "running" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.8)
+    client.post(f"/api/runs/{run['id']}/abort")
+    t.join(30)
+    assert not t.is_alive()
+    (outcome,) = worker.outcomes
+    assert outcome.status == "aborted" and outcome.uploaded
+    report = client.get(f"/api/runs/{run['id']}/report").json()
+    (event,) = report["safety_events"]
+    assert event["name"] == "operator_abort"
+    # abort seen within about one heartbeat interval (+ a chunk); the fade then takes 0.5 s
+    assert report["duration_s"] == pytest.approx(event["t_s"] + 0.5, abs=0.005)
+    assert report["duration_s"] < 4.0
+
+
+# ---- REST client ------------------------------------------------------------------------------
+def _transport(responses: list) -> tuple[httpx.MockTransport, list[str]]:
+    seen: list[str] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        seen.append(request.url.path)
+        item = responses.pop(0) if len(responses) > 1 else responses[0]
+        if isinstance(item, Exception):
+            raise item
+        return item
+
+    return httpx.MockTransport(handler), seen
+
+
+def test_client_retries_transport_errors_and_5xx_until_an_answer() -> None:
+    transport, seen = _transport(
+        [
+            httpx.ConnectError("refused"),
+            httpx.Response(503, json={"detail": "busy"}),
+            httpx.Response(200, json={"ok": 1}),
+        ]
+    )
+    c = WorkerClient(
+        "http://x",
+        http=httpx.Client(base_url="http://x", transport=transport),
+        backoff=Backoff(0.001, 2, 0.01),
+    )
+    assert c.heartbeat(1, "tok", None, deadline=lambda: time.monotonic() + 5) == {"ok": 1}
+    assert len(seen) == 3
+
+
+def test_client_gives_up_at_the_deadline_and_never_retries_4xx() -> None:
+    transport, seen = _transport([httpx.Response(502, text="bad gateway")])
+    c = WorkerClient(
+        "http://x",
+        http=httpx.Client(base_url="http://x", transport=transport),
+        backoff=Backoff(0.01, 2, 0.05),
+    )
+    end = time.monotonic() + 0.3
+    with pytest.raises(GaveUp, match="no answer before the deadline"):
+        c.heartbeat(1, "tok", None, deadline=lambda: end)
+    assert time.monotonic() >= end - 0.01 and len(seen) >= 3
+    transport, seen = _transport([httpx.Response(409, json={"detail": "lease expired"})])
+    c = WorkerClient("http://x", http=httpx.Client(base_url="http://x", transport=transport))
+    with pytest.raises(LeaseLostError, match="lease expired"):
+        c.upload_result(1, {"lease_token": "t"}, b"", deadline=lambda: time.monotonic() + 5)
+    assert len(seen) == 1
+    transport, seen = _transport([httpx.Response(404, json={"detail": "no such rig"})])
+    c = WorkerClient("http://x", http=httpx.Client(base_url="http://x", transport=transport))
+    with pytest.raises(ApiError, match="no such rig") as err:
+        c.register("r", "udp", "h", 1, "v")
+    assert not isinstance(err.value, LeaseLostError) and len(seen) == 1
+
+
+def test_client_stops_retrying_when_the_worker_stops() -> None:
+    transport, _ = _transport([httpx.ConnectError("refused")])
+    stop = threading.Event()
+    c = WorkerClient(
+        "http://x",
+        http=httpx.Client(base_url="http://x", transport=transport),
+        stop=stop,
+        backoff=Backoff(0.01, 1, 0.01),
+    )
+    threading.Timer(0.1, stop.set).start()
+    with pytest.raises(GaveUp, match="worker stopping"):
+        c.claim(1)
+
+
+# ---- live view --------------------------------------------------------------------------------
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_live_view_binds_localhost_renders_snapshots_and_never_blocks() -> None:
+    from rig_worker.live_view import LiveView, decimate
+
+    port = _free_port()
+    view = LiveView.start(host="127.0.0.1", port=port)
+    try:
+        n = 2000
+        t = np.arange(n) / 1000.0
+        x = 0.0625 + 0.01 * np.sin(2 * np.pi * t)[:, None] * np.ones((1, 2))
+        window = {
+            "t_s": t,
+            "ref_x_m": x,
+            "x_m": x + 1e-4,
+            "u_v": np.zeros((n, 2)),
+            "p_a_pa": np.zeros((n, 2)),
+            "p_b_pa": np.zeros((n, 2)),
+        }
+        snap = {
+            "run_id": 1, "rig_name": "sim-1", "mid_stroke_m": 0.0625, "stroke_m": 0.125, "wheelbase_m": 1.145,
+            "fraction": 0.5, "elapsed_s": 1.0, "eta_s": 1.0,
+            "metrics": {"front": {"rmse_m": 1e-4}, "rear": {"rmse_m": 1e-4}, "trip": None, "simulated_s": 2.0},
+            "window": window,
+        }  # fmt: skip
+        for _ in range(500):
+            view.publish(snap)  # a one-slot mailbox: returns at once whatever viser is doing
+        deadline = time.monotonic() + 10
+        while view.frames_rendered == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert 1 <= view.frames_rendered < 500  # renders the newest, drops the rest
+        assert view.failure() is None
+        with socket.create_connection(("127.0.0.1", port), timeout=2):
+            pass  # listening on localhost
+        clicked = threading.Event()
+        view.on_abort = clicked.set
+        assert view.handles.abort is not None
+    finally:
+        view.stop()
+    # decimation keeps the peaks of what it drops
+    td, yd = decimate(t, x[:, :1] * 1.0, 100)
+    assert len(td) <= 100 and yd.max() == x.max() and yd.min() == x.min()
+
+
+# ---- CLI ----------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["--server", "http://127.0.0.1:9", "--rig", "udp://10.0.0.5:5005", "--rig-name", "b"],
+            "UDP rig link is not implemented",
+        ),
+        (["--server", "http://127.0.0.1:9", "--rig", "serial"], "--rig must be 'sim' or 'udp://HOST:PORT'"),
+        (["--server", "http://127.0.0.1:9", "--rig", "udp://host"], "needs a host and a port"),
+        (["--server", "http://127.0.0.1:9", "--rig", "udp://h:7"], "--rig-name is required for a udp rig"),
+        (["--server", "127.0.0.1:8000", "--rig", "sim"], "--server must be an http(s) URL"),
+        (["--server", "http://127.0.0.1:9", "--rig", "sim", "--viser-port", "0"], "--viser-port"),
+    ],
+)
+def test_worker_cli_refuses_bad_arguments_in_one_line(argv: list[str], message: str, capsys) -> None:
+    from server.cli import main
+
+    assert main(["worker", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
