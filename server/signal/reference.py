@@ -33,6 +33,8 @@ from numpy.typing import ArrayLike, NDArray
 from server.errors import BadInput
 from server.signal.envelope import RigEnvelope
 from server.signal.harmonic import HarmonicSeries
+from server.signal.segmented import SegmentedHarmonicModel
+from server.signal.source_eval import grid_derivatives, product_rule, source_derivatives
 
 ACTUATORS = ("front", "rear")
 DEFAULT_FADE_S = 1.0  # fade-in and fade-out duration [s]
@@ -41,7 +43,6 @@ DEFAULT_LOOP_RATE_HZ = 1000.0  # sampling rate for workers [Hz] (paper: 1 kHz)
 MAX_SAMPLE_RATE_HZ = 100_000.0
 _CHUNK = 16_384  # evaluation chunk (bounds memory for harmonic sums: chunk x K)
 _SCALE_SAFETY = 1.0 - 1e-9  # scaling to a limit lands just inside it
-_BINOMIAL = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1))
 
 
 @runtime_checkable
@@ -213,7 +214,7 @@ class ReferenceSamples:
             return cls(**{name: np.asarray(z[name], dtype=float) for name in cls.FIELDS})
 
 
-# ---- ramps and the product rule ------------------------------------------------------------------
+# ---- ramps ------------------------------------------------------------------
 
 
 def smooth_ramp(s: ArrayLike) -> NDArray[np.float64]:
@@ -236,14 +237,6 @@ def smooth_ramp(s: ArrayLike) -> NDArray[np.float64]:
     )
 
 
-def product_rule(f: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Derivatives 0..3 of f*g from those of f and g, each (4, ...): Leibniz' rule."""
-    out = np.empty(np.broadcast_shapes(f.shape, g.shape))
-    for n, coeffs in enumerate(_BINOMIAL):
-        out[n] = sum(c * f[k] * g[n - k] for k, c in enumerate(coeffs))
-    return out
-
-
 def fade_envelope(tau: ArrayLike, duration_s: float, fade_s: float) -> NDArray[np.float64]:
     """(4, N): g(tau) = S(tau / F) * S((D - tau) / F) and its first three derivatives in tau (1/s^n).
 
@@ -254,37 +247,6 @@ def fade_envelope(tau: ArrayLike, duration_s: float, fade_s: float) -> NDArray[n
     g_in = smooth_ramp(tt / fade_s) * powers[:, None]
     g_out = smooth_ramp((duration_s - tt) / fade_s) * (powers * (-1.0) ** np.arange(4))[:, None]
     return product_rule(g_in, g_out)
-
-
-# ---- source evaluation ---------------------------------------------------------------------------
-
-
-def source_derivatives(source: DisplacementSource, t: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(4, N): displacement and its first three time derivatives of `source` at times t (s)."""
-    if isinstance(source, HarmonicSeries):
-        return _harmonic_derivatives(source, t)
-    out = np.stack(
-        [np.asarray(source.displacement(t, order), dtype=float).reshape(t.shape) for order in range(4)]
-    )
-    if not np.all(np.isfinite(out)):
-        raise BadInput("the displacement source gives non-finite values in the reference window")
-    return out
-
-
-def _harmonic_derivatives(series: HarmonicSeries, t: NDArray[np.float64]) -> NDArray[np.float64]:
-    """All four orders from one cos/sin evaluation (HarmonicSeries.displacement would do four)."""
-    if series.k == 0:
-        return np.zeros((4, t.size))
-    w = 2.0 * np.pi * series.frequencies_hz
-    phase = np.outer(t - series.t0_s, w)
-    c, s = np.cos(phase), np.sin(phase)
-    # x = sum p cos + r sin with p = -A / w^2, r = -B / w^2; each derivative maps (p, r) -> (r w, -p w).
-    p, r = -series.cos / w**2, -series.sin / w**2
-    out = np.empty((4, t.size))
-    for n in range(4):
-        out[n] = c @ p + s @ r
-        p, r = r * w, -p * w
-    return out
 
 
 # ---- the shaped reference ------------------------------------------------------------------------
@@ -321,18 +283,35 @@ class ShapedReference:
         out = np.empty((4, tt.size, 2))
         for lo in range(0, tt.size, _CHUNK):
             sl = slice(lo, lo + _CHUNK)
-            q = self._shaped_deviation(tt[sl])
-            out[:, sl, :] = self.scale * q
+            out[:, sl, :] = self.scale * self._shaped_deviation(tt[sl])
         out[0] += self.envelope.mid_stroke_m
         return out
 
     def _shaped_deviation(self, tau: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(4, n, 2): q = g * (y - mean) and derivatives, at scale 1."""
-        g = fade_envelope(tau, self.duration_s, self.fade_s)
+        """(4, n, 2): q = g * (y - mean) and derivatives at scale 1, at any times tau."""
         inside = np.clip(tau, 0.0, self.duration_s)  # g = 0 outside: keep the sources in their windows
+        ys = [source_derivatives(a.source, self.t_begin_s + inside - a.delay_s) for a in self.actuators]
+        return self._apply_fade(tau, ys)
+
+    def _grid_deviation(self, dt_s: float, k0: int, n: int) -> NDArray[np.float64]:
+        """(4, n, 2): as `_shaped_deviation` at tau_k = k dt_s, k = k0 .. k0 + n - 1 (fast, chunk-invariant)."""
+        tau = np.asarray(np.arange(k0, k0 + n) * dt_s, dtype=np.float64)
+        ys = []
+        for a in self.actuators:
+            if isinstance(a.source, HarmonicSeries | SegmentedHarmonicModel):
+                ys.append(grid_derivatives(a.source, self.t_begin_s - a.delay_s, dt_s, k0, n))
+            else:
+                ys.append(
+                    source_derivatives(
+                        a.source, self.t_begin_s + np.clip(tau, 0.0, self.duration_s) - a.delay_s
+                    )
+                )
+        return self._apply_fade(tau, ys)
+
+    def _apply_fade(self, tau: NDArray[np.float64], ys: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+        g = fade_envelope(tau, self.duration_s, self.fade_s)
         q = np.empty((4, tau.size, 2))
-        for i, act in enumerate(self.actuators):
-            y = source_derivatives(act.source, self.t_begin_s + inside - act.delay_s)
+        for i, y in enumerate(ys):
             y[0] -= self.offset_m[i]
             q[:, :, i] = product_rule(g, y)
         return q
@@ -353,9 +332,15 @@ class ShapedReference:
             raise BadInput(
                 f"no samples between start {start_s!r} s and end {end_s!r} s (reference lasts {self.duration_s:.6g} s)"
             )
-        t = np.arange(k0, k1 + 1) / rate_hz
-        v = self.evaluate(t)
-        return ReferenceSamples(t_s=t, x_m=v[0], v_m_s=v[1], a_m_s2=v[2], j_m_s3=v[3])
+        dt = 1.0 / rate_hz
+        n = k1 - k0 + 1
+        out = np.empty((4, n, 2))
+        for lo in range(0, n, _CHUNK):
+            m = min(_CHUNK, n - lo)
+            out[:, lo : lo + m, :] = self.scale * self._grid_deviation(dt, k0 + lo, m)
+        out[0] += self.envelope.mid_stroke_m
+        t = np.asarray(np.arange(k0, k1 + 1) * dt, dtype=np.float64)
+        return ReferenceSamples(t_s=t, x_m=out[0], v_m_s=out[1], a_m_s2=out[2], j_m_s3=out[3])
 
     def parameters(self) -> dict[str, Any]:
         """What to store (with the sources and the envelope) to rebuild exactly this reference."""
@@ -429,15 +414,14 @@ class _Peaks:
 
 def _grid_peaks(ref: ShapedReference, rate_hz: float) -> _Peaks:
     n = max(2, math.ceil(ref.duration_s * rate_hz) + 1)
-    tau = np.linspace(0.0, ref.duration_s, n)
-    dt = tau[1] - tau[0]
+    dt = ref.duration_s / (n - 1)
     hi = np.full(2, -np.inf)
     lo = np.full(2, np.inf)
     peak = np.zeros((4, 2))
     snap = np.zeros(2)  # max |d jerk / dt|, from differences of the grid jerk
     prev_j: NDArray[np.float64] | None = None
     for start in range(0, n, _CHUNK):
-        q = ref._shaped_deviation(tau[start : start + _CHUNK])
+        q = ref._grid_deviation(dt, start, min(_CHUNK, n - start))
         hi = np.maximum(hi, q[0].max(axis=0))
         lo = np.minimum(lo, q[0].min(axis=0))
         peak = np.maximum(peak, np.abs(q).max(axis=1))
@@ -457,18 +441,27 @@ def _grid_peaks(ref: ShapedReference, rate_hz: float) -> _Peaks:
 def _mean_offsets(
     front: ActuatorSource, rear: ActuatorSource, t_begin: float, duration: float, rate_hz: float
 ) -> tuple[float, float]:
+    """Mean of each actuator's source over the window (exact for a harmonic series, trapezoids otherwise)."""
     n = max(2, math.ceil(duration * rate_hz) + 1)
-    tau = np.linspace(0.0, duration, n)
+    dt = duration / (n - 1)
     means = []
     for act in (front, rear):
         if isinstance(act.source, HarmonicSeries):
             means.append(_harmonic_mean(act.source, t_begin - act.delay_s, t_begin - act.delay_s + duration))
             continue
-        total = 0.0
+        total, prev = 0.0, None
         for lo in range(0, n, _CHUNK):
-            seg = tau[lo : lo + _CHUNK + 1]  # overlap one point so the trapezoids join
-            y = _order0(act.source, t_begin + seg - act.delay_s)
-            total += float(np.sum((y[1:] + y[:-1]) * np.diff(seg)) / 2.0)
+            m = min(_CHUNK, n - lo)
+            if isinstance(act.source, SegmentedHarmonicModel):
+                y = grid_derivatives(act.source, t_begin - act.delay_s, dt, lo, m)[0]
+            else:
+                y = _order0(
+                    act.source,
+                    np.asarray(t_begin - act.delay_s + np.arange(lo, lo + m) * dt, dtype=np.float64),
+                )
+            seg = y if prev is None else np.r_[prev, y]
+            total += float(np.sum(seg[1:] + seg[:-1]) * dt / 2.0)
+            prev = y[-1:]
         means.append(total / duration)
     return means[0], means[1]
 
