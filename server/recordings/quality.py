@@ -24,6 +24,7 @@ FLAT_MIN_RUN = 16  # samples in a row with the identical value = flat segment (s
 FLAT_MIN_DURATION_S = 0.05  # ... and lasting at least this long [s]
 DC_OFFSET_RATIO = 0.5  # |mean| / std above this flags a DC offset (e.g. gravity not removed)
 MAX_LISTED = 20  # at most this many gaps / segments are listed individually
+_BLOCK = 1 << 20  # samples per block in the blockwise checks
 
 
 @dataclass(frozen=True)
@@ -127,18 +128,28 @@ def analyse_time(time_s: np.ndarray) -> TimeQuality:
     n = t.size
     if n < 2:
         raise ValueError("need at least two timestamps")
+    # Memory matters for long recordings: at most two N-sized temporaries (dt, positive steps).
     dt = np.diff(t)
     positive = dt[dt > 0]
     if positive.size == 0:
         raise ValueError("all timestamps are equal")
-    dt_median = float(np.median(positive))
+    k = positive.size // 2
+    positive.partition(k)  # in place, no copy (np.median would copy)
+    dt_median = float(positive[k]) if positive.size % 2 else float(0.5 * (positive[k] + positive[:k].max()))
+    del positive
     n_dup = int(np.count_nonzero(dt == 0))
     gap_idx = np.flatnonzero(dt > GAP_FACTOR * dt_median)
     gaps = tuple(Gap(float(t[i]), float(dt[i])) for i in gap_idx[:MAX_LISTED])
     span = float(t[-1] - t[0])
     dt_mean = span / (n - 1)
-    residual = t - (t[0] + dt_mean * np.arange(n))
-    residual_max = float(np.max(np.abs(residual)))
+    jitter_sq = 0.0
+    for start in range(0, dt.size, _BLOCK):
+        jitter_sq += float(np.sum((dt[start : start + _BLOCK] - dt_mean) ** 2))
+    jitter_std = (jitter_sq / dt.size) ** 0.5
+    residual_max = 0.0
+    for start in range(0, n, _BLOCK):  # in blocks: no N-sized temporaries for long recordings
+        idx = np.arange(start, min(start + _BLOCK, n))
+        residual_max = max(residual_max, float(np.max(np.abs(t[idx] - (t[0] + dt_mean * idx)))))
     uniform = n_dup == 0 and gap_idx.size == 0 and residual_max <= UNIFORM_RESIDUAL_FRACTION * dt_mean
     rate = 1.0 / dt_mean if uniform else 1.0 / dt_median
     # Printed timestamps are rounded; when an integer rate lies within what that rounding
@@ -153,7 +164,7 @@ def analyse_time(time_s: np.ndarray) -> TimeQuality:
         dt_median_s=dt_median,
         dt_min_s=float(dt.min()),
         dt_max_s=float(dt.max()),
-        jitter_std_s=float(np.std(dt)),
+        jitter_std_s=float(jitter_std),
         residual_max_s=residual_max,
         n_gaps=int(gap_idx.size),
         gaps=gaps,

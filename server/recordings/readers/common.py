@@ -80,6 +80,9 @@ def make_channel(
 ) -> ParsedChannel:
     """Build an SI channel from raw values in the file's unit.
 
+    ``values`` is converted in place when it is a float64 array that owns its memory (the
+    readers pass their own freshly parsed buffers); callers must not reuse it afterwards.
+
     Exactly one of ``sample_rate_hz`` (uniform) or ``time_s`` (timestamps, seconds) is given.
     Uniform timestamps collapse to a rate; irregular ones are kept. ``time_quality`` may be
     passed when several channels share one time array (it is then analysed once).
@@ -91,7 +94,14 @@ def make_channel(
     if raw.size < 2:
         raise BadInput(f"channel '{name}' has {raw.size} sample(s); need at least two")
     check_finite(name, raw, row_offset=row_offset, row_label=row_label)
-    samples = raw * conv.factor if conv.factor != 1.0 else raw
+    if conv.factor != 1.0:
+        if raw is values and raw.flags.owndata and raw.flags.writeable:
+            raw *= conv.factor  # the reader's own buffer: convert in place, no second copy
+            samples = raw
+        else:
+            samples = raw * conv.factor
+    else:
+        samples = raw
     stats = {k: v * conv.factor for k, v in header_stats.items()} if header_stats else None
     if time_s is not None:
         if time_s.size != raw.size:

@@ -24,7 +24,7 @@ from server.recordings.readers.timebase import is_time_name, time_to_seconds
 from server.recordings.readers.types import ParsedChannel
 from server.recordings.units import split_header
 
-CHUNK_CHARS = 4 * 1024 * 1024  # text parsed per loadtxt call
+CHUNK_CHARS = 1024 * 1024  # text parsed per loadtxt call (bigger chunks: more memory, no faster)
 MAX_LINE_CHARS = 1024 * 1024  # a longer line is refused (hostile or not a CSV)
 MAX_COLUMNS = 4096
 _DECIMAL_COMMA = re.compile(r"^\s*\"?[-+]?\d+,\d+")

@@ -51,7 +51,11 @@ def is_time_name(name: str) -> bool:
 
 
 def time_to_seconds(values: np.ndarray, name: str, unit: str | None) -> tuple[np.ndarray, dict[str, Any]]:
-    """Convert a time column to seconds; unix epochs are shifted to start at 0 (epoch kept in metadata)."""
+    """Convert a time column to seconds; unix epochs are shifted to start at 0 (epoch kept in metadata).
+
+    ``values`` is converted in place when it is a float64 array owning its memory (the
+    readers' own parse buffers); pass a copy if you still need the original.
+    """
     lname = name.strip().lower()
     meta: dict[str, Any] = {}
     if unit is None:
@@ -69,8 +73,15 @@ def time_to_seconds(values: np.ndarray, name: str, unit: str | None) -> tuple[np
     if not conv.known or conv.si_unit != "s":
         raise BadInput(f"time column '{name}' has unit {unit!r}; expected s, ms, us or ns")
     meta["time_unit"] = conv.original_unit
-    if values.size and values[0] * conv.factor > UNIX_EPOCH_MIN_S:
+    t = (
+        values
+        if values.dtype == np.float64 and values.flags.owndata and values.flags.writeable
+        else values.astype(np.float64)
+    )
+    if t.size and t[0] * conv.factor > UNIX_EPOCH_MIN_S:
         # subtract in the file's unit first: epoch ms x 1e-3 would lose the sub-ms digits
-        meta["start_unix_s"] = float(values[0] * conv.factor)
-        return (values - values[0]) * conv.factor, meta
-    return values * conv.factor, meta
+        meta["start_unix_s"] = float(t[0] * conv.factor)
+        t -= t[0]
+    if conv.factor != 1.0:
+        t *= conv.factor
+    return t, meta
