@@ -20,16 +20,27 @@ from server.signal.tracking import error_histogram, frequency_response, tracking
 REPORT_SCHEMA = 1
 SPECTRUM_F_MAX_HZ = 50.0  # spectra shown up to [Hz]
 SPECTRUM_SEGMENT_S = 2.0  # Welch segment length: 0.5 Hz resolution [s]
-MAX_TRAJECTORY_POINTS = 2000  # parameter-estimate trajectories are decimated to at most this
+MAX_TRAJECTORY_POINTS = 1000  # parameter-estimate trajectories are decimated to at most this (plots)
 FINAL_ESTIMATE_FRACTION = 0.1  # "final" estimate = mean over the last 10 % of the run
 MIN_SAMPLES = 16  # fewer valid samples: no metrics
+
+
+def _numeric_safe(arr: NDArray[Any]) -> Any:
+    """A numeric array as nested lists, non-finite entries as None."""
+    if arr.dtype.kind != "f" or np.isfinite(arr).all():
+        return arr.tolist()
+    return np.where(np.isfinite(arr), arr, None).tolist()
 
 
 def json_safe(value: Any) -> Any:
     """Recursively replace NaN/inf by None and numpy scalars/arrays by Python values."""
     if isinstance(value, dict):
         return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray) and value.dtype.kind in "biuf":
+        return _numeric_safe(value)
     if isinstance(value, list | tuple):
+        if value and all(type(v) is float or type(v) is int for v in value):  # fast path: flat numbers
+            return _numeric_safe(np.asarray(value)) if any(type(v) is float for v in value) else list(value)
         return [json_safe(v) for v in value]
     if isinstance(value, np.ndarray):
         return json_safe(value.tolist())

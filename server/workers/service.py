@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import hashlib
+import io
 import secrets
+import zipfile
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
@@ -182,6 +184,15 @@ class Upload:
     recording: bytes
 
 
+def _is_deflated_zip(data: bytes) -> bool:
+    """True when every member of the npz is already deflate-compressed (store it as uploaded)."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            return all(info.compress_type == zipfile.ZIP_DEFLATED for info in z.infolist())
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
 def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccepted:
     """Store the recording, events and report and end the run, all in this transaction.
 
@@ -213,7 +224,7 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
     except ValueError as exc:
         raise BadInput(f"recording: {exc}") from None
     report, summary = compute_run_report(recording, upload.meta)
-    stored = recording.to_npz_bytes()  # canonical, compressed
+    stored = upload.recording if _is_deflated_zip(upload.recording) else recording.to_npz_bytes()
     session.add(
         RunResult(
             run_id=run.id,

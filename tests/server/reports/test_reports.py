@@ -57,7 +57,7 @@ def test_run_report_matches_analytic_values(client) -> None:
 
     est = report["parameter_estimates"]
     assert est["names"] == ["f1", "f2", "f3"]
-    assert len(est["t_s"]) <= 2000 and est["t_s"][-1] == pytest.approx(rec.t_s[-1])
+    assert len(est["t_s"]) <= 1000 and est["t_s"][-1] == pytest.approx(rec.t_s[-1])
     assert est["estimates"]["front"]["f3"][-1] == pytest.approx(1.2)
     tail = np.linspace(1.0, 1.2, 5000)[-500:]
     assert est["final"]["rear"]["f3"] == pytest.approx(tail.mean(), rel=1e-12)
