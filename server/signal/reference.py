@@ -155,8 +155,8 @@ class ReferenceUsage:
     x_min_m: tuple[float, float]
     x_max_m: tuple[float, float]
     excursion_m: tuple[float, float]  # peak |x - mid|
-    excursion_available_m: float
-    excursion_pct: float  # of the available excursion, larger actuator
+    excursion_available_m: float  # min(mid - x_min_allowed, x_max_allowed - mid) [m]
+    excursion_pct: float  # stroke used: largest of (x_max - mid) / (x_max_allowed - mid), same below mid [%]
     peak_velocity_m_s: tuple[float, float]
     max_velocity_m_s: float
     velocity_pct: float
@@ -600,7 +600,12 @@ def _usage(ref: ShapedReference, peaks: _Peaks, limited_by: str | None, rate_hz:
         x_max_m=pair(mid + s * peaks.q_hi),
         excursion_m=pair(exc),
         excursion_available_m=avail,
-        excursion_pct=100.0 * float(exc.max()) / avail,
+        excursion_pct=100.0
+        * max(
+            s * float(peaks.q_hi.max()) / (env.x_max_m - mid),
+            -s * float(peaks.q_lo.min()) / (mid - env.x_min_m),
+            0.0,
+        ),
         peak_velocity_m_s=pair(s * peaks.abs_peak[1]),
         max_velocity_m_s=env.max_velocity_m_s,
         velocity_pct=100.0 * s * float(peaks.abs_peak[1].max()) / env.max_velocity_m_s,

@@ -431,3 +431,23 @@ def test_sampling_chunks_line_up_and_rebuild_is_deterministic():
         ref.sample(0.0)
     with pytest.raises(BadInput, match="no samples"):
         ref.sample(1000.0, start_s=100.0)
+
+
+def test_stroke_usage_with_an_off_centre_mid_stroke():
+    env = RigEnvelope(mid_stroke_m=0.04)  # 35 mm below, 80 mm above (margins 5 mm)
+    hs = series([0.3], [0.03])
+    ref = shape_reference(*delayed_pair(hs, 0.0, (0.0, 10.0)), env, ShapingOptions(fade_s=2.0))
+    u = ref.usage
+    below = (env.mid_stroke_m - min(u.x_min_m)) / (env.mid_stroke_m - env.x_min_m)
+    above = (max(u.x_max_m) - env.mid_stroke_m) / (env.x_max_m - env.mid_stroke_m)
+    assert u.excursion_pct == pytest.approx(100 * max(below, above))
+    assert u.excursion_available_m == pytest.approx(0.035)
+    # 36 mm below mid does not fit; scaling to the stroke uses the short side to exactly 100 %
+    deep = series([0.3], [0.036])
+    with pytest.raises(BadInput, match="leaves the stroke"):
+        shape_reference(*delayed_pair(deep, 0.0, (0.0, 10.0)), env, ShapingOptions(fade_s=2.0))
+    fitted = shape_reference(
+        *delayed_pair(deep, 0.0, (0.0, 10.0)), env, ShapingOptions(fade_s=2.0, scale_to_fit=True)
+    )
+    assert fitted.usage.excursion_pct == pytest.approx(100.0, abs=1e-6)
+    assert min(fitted.usage.x_min_m) == pytest.approx(env.x_min_m, abs=1e-9)
