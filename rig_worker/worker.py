@@ -306,6 +306,11 @@ class Worker:
                 return self._finish(
                     run_id, token, lease, heartbeat, "aborted", reason, [], _empty_recording(), {}
                 )
+            if heartbeat.abort_requested.is_set():
+                reason = "operator abort before the run started; the rig never moved"
+                return self._finish(
+                    run_id, token, lease, heartbeat, "aborted", reason, [], _empty_recording(), {}
+                )
             try:
                 self.client.start(run_id, token, deadline=lease.deadline)
             except (LeaseLostError, GaveUp) as exc:

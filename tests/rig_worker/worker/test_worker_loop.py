@@ -219,3 +219,66 @@ def test_worker_cli_refuses_bad_arguments_in_one_line(argv: list[str], message: 
     assert main(["worker", *argv]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+# ---- trips through the worker into the run report ------------------------------------------------
+@pytest.fixture
+def sqlite_client(sqlite_url):
+    from fastapi.testclient import TestClient
+
+    from server.main import create_app
+    from server.migrate import upgrade
+
+    upgrade(sqlite_url)
+    with TestClient(create_app()) as c:
+        yield c
+
+
+@pytest.mark.parametrize(
+    ("fault", "name"),
+    [
+        ("position_nan", "feedback_nan"),
+        ("pressure_nan", "feedback_nan"),
+        ("position_out_of_range", "feedback_out_of_range"),
+        ("pressure_out_of_range", "feedback_out_of_range"),
+        ("position_stuck", "feedback_stuck"),
+    ],
+)
+def test_sensor_fault_trips_are_in_the_run_report_for_both_actuators(
+    sqlite_client, fault: str, name: str
+) -> None:
+    client = sqlite_client
+    for actuator, act_name in enumerate(("front", "rear")):
+        rig_name = f"fault-{fault}-{act_name}"
+        rig, ref = _setup(
+            client, rig_name, imperfections={"fault": fault, "fault_actuator": act_name, "fault_t_s": 0.7}
+        )
+        run = client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]}).json()
+        worker = _worker(client, rig_name, max_runs=1)
+        assert worker.run() == 0
+        done = client.get(f"/api/runs/{run['id']}").json()
+        assert done["state"] == "failed" and done["terminal_reason"].startswith(
+            f"safety trip: {act_name} actuator"
+        )
+        report = client.get(f"/api/runs/{run['id']}/report").json()
+        (event,) = report["safety_events"]
+        assert event["name"] == name and event["actuator"] == actuator and event["reaction"] == "null"
+        assert event["t_s"] >= 0.7 and event["message"].endswith("valves nulled")
+
+
+def test_tightened_run_limits_trip_and_are_reported(sqlite_client) -> None:
+    client = sqlite_client
+    rig, ref = _setup(client, "tight")
+    resp = client.post(
+        "/api/runs",
+        json={"reference_id": ref["id"], "rig_id": rig["id"], "limits": {"following_error_m": 2e-5}},
+    )
+    assert resp.status_code == 201, resp.text
+    run = resp.json()
+    assert _worker(client, "tight", max_runs=1).run() == 0
+    done = client.get(f"/api/runs/{run['id']}").json()
+    assert done["state"] == "failed" and "following error" in done["terminal_reason"]
+    report = client.get(f"/api/runs/{run['id']}/report").json()
+    (event,) = report["safety_events"]
+    assert event["name"] == "following_error" and event["reaction"] == "fade" and abs(event["value"]) > 2e-5
+    assert report["duration_s"] == pytest.approx(event["t_s"] + 0.5, abs=0.002)  # faded out over fade_s
