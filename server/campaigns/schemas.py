@@ -16,7 +16,7 @@ CampaignState = Literal["active", "paused", "completed", "cancelled"]
 class BlockCreate(BaseModel):
     """A reference repeated `repetitions` times, or as often as needed to cover `duration_s`."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     reference_id: int
     repetitions: int | None = Field(default=None, ge=1, le=1_000_000)
@@ -34,7 +34,7 @@ class BlockCreate(BaseModel):
 
 
 class CampaignCreate(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     name: str = Field(min_length=1, max_length=200)
     rig_id: int

@@ -24,7 +24,7 @@ class RigGeometry(BaseModel):
     under a Honda Monkey 125 (1.145 m wheelbase). Actuator coordinate 0 = fully retracted;
     a displacement reference x is commanded around `mid_stroke_m`."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     wheelbase_m: float = Field(default=1.145, gt=0, le=5.0, description="front-to-rear actuator distance [m]")
     stroke_m: float = Field(default=0.125, gt=0, le=2.0, description="cylinder stroke [m]")
@@ -52,7 +52,7 @@ class RigLimits(BaseModel):
     the 2/3 p_s design load over the cap-side area, 0.199 m/s; half the annulus force over the
     moving mass, 304 m/s^2). Pressure: 210 bar supply plus 10 % for inertial peaks."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     stroke_margin_m: float = Field(default=0.005, ge=0, description="keep-out at each stroke end [m]")
     max_velocity_m_s: float = Field(
@@ -87,7 +87,7 @@ class RigLimits(BaseModel):
 class RigLimitOverrides(BaseModel):
     """Per-run tightening of a rig's limits; every field optional. Loosening is refused."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     stroke_margin_m: float | None = Field(default=None, ge=0)
     max_velocity_m_s: float | None = Field(default=None, gt=0)
@@ -119,7 +119,7 @@ PlantOptions = Annotated[dict[str, PlantValue] | None, AfterValidator(_check_sca
 
 
 class RigCreate(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     name: str = Field(min_length=1, max_length=200)
     kind: RigKind = "sim"
@@ -167,7 +167,7 @@ def check_envelope(geometry: RigGeometry, limits: RigLimits) -> None:
 class RigUpdate(BaseModel):
     """PATCH body: only the given fields change; geometry and limits are replaced as a whole."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     name: str | None = Field(default=None, min_length=1, max_length=200)
     description: str | None = Field(default=None, max_length=2000)

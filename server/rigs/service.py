@@ -50,7 +50,11 @@ def create_rig(session: Session, body: RigCreate) -> Rig:
         updated_at=now,
     )
     session.add(rig)
-    session.flush()  # IntegrityError here if a concurrent request took the name
+    try:
+        with session.begin_nested():
+            session.flush()
+    except IntegrityError:  # a concurrent request took the name between the check and the insert
+        raise Conflict(f"a rig named {body.name!r} already exists") from None
     return rig
 
 

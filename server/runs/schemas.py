@@ -24,7 +24,7 @@ def _finite_gains(gains: dict[str, float]) -> dict[str, float]:
 class ControllerSpec(BaseModel):
     """Controller kind and its gains (names and units are the controller's; passed through)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     kind: ControllerKind = "adaptive"
     gains: dict[str, float] = Field(default_factory=dict)
@@ -33,7 +33,7 @@ class ControllerSpec(BaseModel):
 
 
 class RunCreate(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     reference_id: int
     rig_id: int
@@ -55,7 +55,7 @@ class RunCreate(BaseModel):
 class RunProgress(BaseModel):
     """What the worker last reported: fraction done [0..1], elapsed and remaining time [s]."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     fraction: float = Field(default=0.0, ge=0.0, le=1.0)
     elapsed_s: float = Field(default=0.0, ge=0.0)

@@ -12,7 +12,7 @@ from server.runs.schemas import ControllerSpec, RunProgress, RunRead
 
 
 class WorkerRegister(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     rig_name: str = Field(min_length=1, max_length=200)
     rig_kind: RigKind
@@ -42,7 +42,7 @@ class ClaimResponse(BaseModel):
 
 
 class LeaseBody(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     lease_token: str = Field(min_length=1, max_length=64)
 
@@ -70,7 +70,7 @@ class SafetyEvent(BaseModel):
 
 
 class ResultMeta(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     lease_token: str = Field(min_length=1, max_length=64)
     status: Literal["completed", "failed", "aborted"]

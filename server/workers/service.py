@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session
 from server.config import get_settings
 from server.db import utcnow
 from server.errors import BadInput, Conflict, LeaseLost, NotFound, PayloadTooLarge
+from server.reports.run_report import json_safe
 from server.rigs.models import Rig
 from server.rigs.schemas import RigCreate
 from server.rigs.service import create_rig
@@ -65,7 +66,7 @@ def register(session: Session, body: WorkerRegister) -> WorkerRegistered:
                         {"name": name, "kind": "sim", "description": "created by a worker"}
                     ),
                 )
-        except IntegrityError:
+        except (IntegrityError, Conflict):
             rig = _rig_by_name(session, name)
             if rig is None:
                 raise
@@ -167,7 +168,7 @@ def heartbeat(
     run.lease_expires_at = _lease_until(now)
     run.heartbeat_at = now
     if progress is not None:
-        run.progress = progress.model_dump()
+        run.progress = json_safe(progress.model_dump())
     if run.worker_id is not None:
         worker = session.get(Worker, run.worker_id)
         if worker is not None:
@@ -200,7 +201,6 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
     with the same token returns the stored outcome (idempotent); anything else after the run
     ended is 409 and writes nothing.
     """
-    from server.reports.run_report import json_safe
     from server.reports.service import compute_run_report  # reports read runs
 
     now = utcnow()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -42,10 +43,13 @@ def test_defaults_are_the_papers_rig(client) -> None:
         ({"limits": {"max_velocity_m_s": -1}}, "max_velocity_m_s"),
         ({"geometry": {"stroke_mm": 125}}, "stroke_mm"),
         ({"kind": "hydraulic"}, "kind"),
+        ({"limits": {"max_velocity_m_s": float("inf")}}, "max_velocity_m_s"),
+        ({"plant": {"bulk_modulus_pa": float("nan")}}, "finite"),
     ],
 )
 def test_bad_rigs_are_refused_with_the_reason(client, body, needle) -> None:
-    r = client.post("/api/rigs", json={"name": "bad", **body})
+    text = json.dumps({"name": "bad", **body})  # allows NaN / Infinity, as a sloppy client might send
+    r = client.post("/api/rigs", content=text, headers={"content-type": "application/json"})
     assert r.status_code == 422
     assert needle in r.text
 

@@ -169,3 +169,22 @@ def test_late_result_after_expiry_is_rejected_and_nothing_written(short_lease, c
     assert got["state"] == "interrupted" and got["terminal_reason"] == "lease expired (worker lost)"
     assert got["has_result"] is False
     assert lab.heartbeat(run["id"], token).status_code == 409
+
+
+def test_non_finite_live_metrics_are_stored_as_null(client) -> None:
+    lab = Lab(client)
+    run = lab.run(lab.rig()["id"], make_reference())
+    claim = lab.claim(lab.register())
+    token = claim["lease_token"]
+    lab.start(run["id"], token)
+    body = '{"lease_token": "%s", "progress": {"fraction": 0.5, "metrics": {"rmse_m": NaN, "n": 3}}}' % token
+    r = client.post(
+        f"/api/runs/{run['id']}/heartbeat", content=body, headers={"content-type": "application/json"}
+    )
+    assert r.status_code == 200, r.text
+    assert lab.get_run(run["id"])["progress"]["metrics"] == {"rmse_m": None, "n": 3}
+    nan_fraction = body.replace('"fraction": 0.5', '"fraction": NaN')
+    r = client.post(
+        f"/api/runs/{run['id']}/heartbeat", content=nan_fraction, headers={"content-type": "application/json"}
+    )
+    assert r.status_code == 422
