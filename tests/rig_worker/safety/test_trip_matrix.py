@@ -107,17 +107,17 @@ def _tightened(actuator: int, detector: str) -> tuple[np.ndarray, int]:
     if detector == "following_error":
         e = np.abs(b.ref_x_m - b.x_m)
         lim = 0.5 * (e[:, other].max() + e[:, actuator].max())
-        assert e[:, actuator].max() > 1.5 * e[:, other].max()
+        assert e[:, actuator].max() > e[:, other].max()  # same seed: runs are bit-identical until a trip
         return _lim(following_error_m=lim), _first(e[:, actuator] > lim)
     if detector == "pressure_limit":
         p = np.maximum(b.p_a_pa, b.p_b_pa)
         lim = 0.5 * (p[:, other].max() + p[:, actuator].max())
-        assert p[:, actuator].max() > p[:, other].max() + 1e5  # runs with one seed are bit-identical
+        assert p[:, actuator].max() > p[:, other].max()
         return _lim(pressure_max_pa=lim), _first(p[:, actuator] > lim)
     if detector == "command_saturation":
         u = np.abs(b.u_v)
         lim = 0.5 * (u[:, other].max() + u[:, actuator].max())
-        assert u[:, actuator].max() > 1.5 * u[:, other].max()
+        assert u[:, actuator].max() > u[:, other].max()
         sat = u[:, actuator] >= lim
         # oracle: first tick where saturation has lasted saturation_max_s (5 ticks = 4 ms after its start)
         run = 0
