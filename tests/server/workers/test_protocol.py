@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 import time
 from datetime import UTC, datetime, timedelta
 
@@ -177,13 +179,14 @@ def test_non_finite_live_metrics_are_stored_as_null(client) -> None:
     claim = lab.claim(lab.register())
     token = claim["lease_token"]
     lab.start(run["id"], token)
-    body = '{"lease_token": "%s", "progress": {"fraction": 0.5, "metrics": {"rmse_m": NaN, "n": 3}}}' % token
+    body = json.dumps({"lease_token": token, "progress": {"fraction": 0.5, "metrics": {"rmse_m": math.nan, "n": 3}}})
     r = client.post(
         f"/api/runs/{run['id']}/heartbeat", content=body, headers={"content-type": "application/json"}
     )
     assert r.status_code == 200, r.text
     assert lab.get_run(run["id"])["progress"]["metrics"] == {"rmse_m": None, "n": 3}
     nan_fraction = body.replace('"fraction": 0.5', '"fraction": NaN')
+    assert nan_fraction != body
     r = client.post(
         f"/api/runs/{run['id']}/heartbeat", content=nan_fraction, headers={"content-type": "application/json"}
     )
