@@ -3,7 +3,7 @@
 Inputs: a generated CSV (default 200 MB: t [s] + 4 acceleration columns at 1 kHz, written
 once to a cache directory, deterministic) and the Belgian-block RPC III file from
 ../shared/data. Every case runs in a fresh subprocess; "peak MB" is the growth of the
-process's peak resident set (ru_maxrss / VmHWM) over its level after imports, so "peak /
+process's peak resident set (VmHWM) over its level after imports, so "peak /
 input" says how many times the file size the ingest needed.
 
 Cases, each against a naive baseline in the same run:
@@ -39,8 +39,15 @@ CACHE = Path(tempfile.gettempdir()) / "roadlab-bench"
 
 _CHILD = textwrap.dedent(
     """
-    import json, resource, sys, time
+    import json, sys, time
     import numpy as np
+
+    def vm_hwm_mb():
+        # per address space, fresh after exec (ru_maxrss would inherit the parent's peak)
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+
     case, path, repeats = sys.argv[1], sys.argv[2], int(sys.argv[3])
     if case == "csv_reader" or case == "rpc3_reader":
         from server.recordings.readers import read_recording
@@ -53,14 +60,13 @@ _CHILD = textwrap.dedent(
         impl.progressbar = False
         warnings.simplefilter("ignore")
         fn = lambda: rpc3.read(path)
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    base = vm_hwm_mb()
     t = time.perf_counter()
     for _ in range(repeats):
         out = fn()
         del out
     seconds = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"seconds": seconds, "peak_mb": (peak - base) / 1024}))
+    print(json.dumps({"seconds": seconds, "peak_mb": vm_hwm_mb() - base}))
     """
 )
 
@@ -73,7 +79,7 @@ def make_csv(size_mb: float) -> Path:
     path = CACHE / f"ride-{size_mb:g}MB.csv"
     if path.exists():
         return path
-    rows = int(size_mb * 1e6 / 46)
+    rows = int(size_mb * 1e6 / 40.7)  # about 40.7 bytes per row in this format
     rng = np.random.default_rng(0)
     tmp = path.with_suffix(".tmp")
     with tmp.open("w") as fh:

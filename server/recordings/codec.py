@@ -15,7 +15,10 @@ TIME_ENCODING = "f8le-shuffle-zlib"
 ZLIB_LEVEL = 3  # speed over the last few percent of size
 CHUNK_SAMPLES = 1 << 20  # samples per stored chunk row (4 MiB of float32 before compression)
 
-_DTYPES = {SAMPLES_ENCODING: np.dtype("<f4"), TIME_ENCODING: np.dtype("<f8")}
+_DTYPES: dict[str, np.dtype[np.floating]] = {
+    SAMPLES_ENCODING: np.dtype("<f4"),
+    TIME_ENCODING: np.dtype("<f8"),
+}
 
 
 def encode(values: np.ndarray, encoding: str) -> bytes:

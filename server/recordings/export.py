@@ -33,12 +33,10 @@ def common_time_base(channels: list[ParsedChannel]) -> np.ndarray:
         ):
             raise BadInput("channels differ in sample rate; export them separately (channels=...)")
         return first.start_s + np.arange(first.n_samples) / first.sample_rate_hz
-    if any(ch.time_s is None for ch in channels) or any(
-        not np.array_equal(ch.time_s, first.time_s) for ch in channels[1:]
-    ):
+    t0 = first.time_s
+    if t0 is None or any(ch.time_s is None or not np.array_equal(ch.time_s, t0) for ch in channels[1:]):
         raise BadInput("channels have different time bases; export them separately (channels=...)")
-    assert first.time_s is not None
-    return first.time_s
+    return t0
 
 
 def _csv_header_field(text: str) -> str:

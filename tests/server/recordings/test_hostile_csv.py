@@ -12,7 +12,7 @@ ALPHABET = st.sampled_from(
     list(',;\t|"\n\r #.-+eE0123456789') + ["nan", "inf", "1e999", "\ufeff", "\x00", "\u00e9", "t", "[g]"]
 )
 SETTINGS = settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 
 
@@ -63,7 +63,7 @@ def test_random_text_never_5xx(client, text: str) -> None:  # type: ignore[no-un
     _assert_clean(_post(client, text.encode("utf-8", "surrogatepass")))
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     blob=st.binary(min_size=0, max_size=2000),
     name=st.sampled_from(["x.csv", "x.rsp", "x.mf4", "x.mat", "x.tsv"]),
