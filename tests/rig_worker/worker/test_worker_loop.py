@@ -282,3 +282,27 @@ def test_tightened_run_limits_trip_and_are_reported(sqlite_client) -> None:
     (event,) = report["safety_events"]
     assert event["name"] == "following_error" and event["reaction"] == "fade" and abs(event["value"]) > 2e-5
     assert report["duration_s"] == pytest.approx(event["t_s"] + 0.5, abs=0.002)  # faded out over fade_s
+
+
+def test_worker_publishes_to_the_live_view_while_a_run_executes(sqlite_client) -> None:
+    from rig_worker.live_view import LiveView
+
+    client = sqlite_client
+    rig, ref = _setup(client, "viewed", duration_s=1.5)
+    client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]})
+    view = LiveView.start(host="127.0.0.1", port=_free_port())
+    try:
+        wc = WorkerClient("http://testserver", http=client, backoff=Backoff(0.01, 2.0, 0.05))
+        worker = Worker(
+            WorkerConfig(rig_name="viewed", rig_kind="sim", max_runs=1, real_time=True),
+            SimRigBackend(),
+            wc,
+            view,
+        )
+        assert worker.run() == 0
+        assert worker.outcomes[0].status == "completed"
+        assert view.frames_rendered >= 3  # 1.5 s at <= 10 Hz, newest snapshot only
+        assert view.failure() is None
+        assert "run" in view.handles.status.content and "100.0 %" in view.handles.status.content
+    finally:
+        view.stop()
