@@ -20,7 +20,7 @@ import numpy as np
 
 from server.cli import CliError
 
-CONTROLLER_CHOICES = ("adaptive", "backstepping", "pid", "adaptive-paper-law", "paper-gains")
+CONTROLLER_CHOICES = ("adaptive", "backstepping", "pid", "adaptive-extended", "paper-gains")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,66 +1,90 @@
 """Named controller presets: the tuned defaults (with how they were obtained) and the paper's gains.
 
-Tuning method (the same for every tuned preset, `benchmarks/tune_controllers.py`): scipy
-`differential_evolution` over the log of the listed gains, the same budget (see TUNING_BUDGET),
-minimising the mean front/rear RMSE over the same training references (ISO 8608 class B and
-D roads, 30 and 50 km/h, seeds 101 and 202: never the benchmark's references) on the NOMINAL
-rig with default imperfections and the bike (a run that trips scores 1 m). The values below are
-the optimiser's output rounded to 3 significant digits.
+Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`): scipy
+`differential_evolution` over the log of the listed gains, the same budget of closed-loop
+evaluations per controller (TUNING_BUDGET), minimising the mean relative RMSE over the same
+training references (ISO 8608 class B at 50 km/h seed 101 and class D at 30 km/h seed 202,
+10 s each) on two training rigs (nominal; bulk modulus x0.8 with valve gain x0.85), default
+imperfections and the bike. Never the benchmark's references or its mismatch. Values are the
+optimiser's output rounded to 3 significant digits (TUNED_ON records the run).
+
+Presets:
+  adaptive           the paper's law (Eq. 8-16, NOTES.md derivation) with normalised estimates,
+                     projection, exact sign(u), x2 from a differentiating filter: the default
+  backstepping       the same law with adaptation off (ablation)
+  adaptive-extended  + extended-state observer (velocity and load force), load compensation,
+                     desired-trajectory flow compensation and valve-lag compensation
+  pid                PID with velocity feed-forward, the industry baseline
+  paper-gains        Table 2's gains taken as SI at 1 kHz (diverges: see docs/simulation.md)
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
-TUNING_BUDGET = (
-    "differential_evolution(popsize=6, maxiter=12, seed=0, polish=False) ~ 6 x (12 + 1) x dim evaluations"
-)
+TUNING_BUDGET = 600  # closed-loop evaluations per controller, each over 2 references x 2 rigs
+TUNED_ON = "benchmarks/tune_controllers.py --budget 600 (see docs/simulation.md for the objective values)"
 
 PID = ControllerSpec(
     name="pid",
     kind="pid",
-    pid=PidGains(kp_v_m=4000.0, ki_v_m_s=0.0, kd_v_s_m=0.0, kff_v_s_m=15.7, derivative_cutoff_hz=100.0),
+    pid=PidGains(kp_v_m=5740.0, ki_v_m_s=488.0, kd_v_s_m=9.73, kff_v_s_m=14.7, derivative_cutoff_hz=357.0),
 )
 
-_BS = BacksteppingGains(
-    k1_per_s=150.0,
-    k2_per_s=150.0,
-    k3_per_s=150.0,
-    observer="eso",
-    observer_hz=40.0,
-    load_compensation=True,
-    valve_tau_s=2.8e-3,
-    command_filter_hz=60.0,
-    desired_compensation=True,
+# the paper's structure: differentiator velocity, estimated x2 in the flow term, no extras
+_PAPER_STRUCTURE = dict(
+    observer="diff", load_compensation=False, desired_compensation=False, command_filter_hz=60.0
 )
-_GAMMA = (0.05, 0.0, 0.05)
 
-BACKSTEPPING = ControllerSpec(name="backstepping", kind="backstepping", backstepping=_BS)
-ADAPTIVE = ControllerSpec(name="adaptive", kind="backstepping", backstepping=replace(_BS, gamma=_GAMMA))
-
-# The law as printed (Eq. 15-16 with the NOTES.md derivation): x2 from a differentiator, the
-# estimated x2 in the flow term, no valve-lag or load compensation; gains tuned like the others.
-ADAPTIVE_PAPER_LAW = ControllerSpec(
-    name="adaptive-paper-law",
+BACKSTEPPING = ControllerSpec(
+    name="backstepping",
     kind="backstepping",
     backstepping=BacksteppingGains(
-        k1_per_s=150.0,
-        k2_per_s=150.0,
-        k3_per_s=150.0,
-        gamma=_GAMMA,
-        observer="diff",
-        observer_hz=40.0,
-        load_compensation=False,
-        valve_tau_s=0.0,
-        desired_compensation=False,
+        k1_per_s=811.0,
+        k2_per_s=602.0,
+        k3_per_s=1490.0,
+        observer_hz=10.6,
+        mass_factor=1.48,
+        valve_tau_s=1.16e-3,
+        **_PAPER_STRUCTURE,
     ),
 )
 
-# The paper's Table 2 gains taken as SI at 1 kHz (k = 9800, 5000, 3600 1/s; Gamma = 700 in the
-# units of f_i, i.e. gamma_i = 700 P_s^2 / f_i,nom^2): the error dynamics lie beyond the Nyquist
-# rate and the loop diverges (NOTES.md); kept to show it, see docs/simulation.md.
+ADAPTIVE = ControllerSpec(
+    name="adaptive",
+    kind="backstepping",
+    backstepping=BacksteppingGains(
+        k1_per_s=961.0,
+        k2_per_s=1820.0,
+        k3_per_s=344.0,
+        observer_hz=141.0,
+        mass_factor=1.48,
+        valve_tau_s=2.29e-3,
+        gamma=(0.00633, 0.0, 0.000248),
+        **_PAPER_STRUCTURE,
+    ),
+)
+
+ADAPTIVE_EXTENDED = ControllerSpec(
+    name="adaptive-extended",
+    kind="backstepping",
+    backstepping=BacksteppingGains(
+        k1_per_s=430.0,
+        k2_per_s=654.0,
+        k3_per_s=85.9,
+        gamma=(0.857, 0.0, 0.000494),
+        observer="eso",
+        observer_hz=115.0,
+        mass_factor=1.33,
+        load_compensation=True,
+        valve_tau_s=5.25e-3,
+        command_filter_hz=104.0,
+        desired_compensation=True,
+    ),
+)
+
+# Table 2's gains taken as SI at 1 kHz (k = 9800, 5000, 3600 1/s; Gamma = 700 in the units of
+# f_i, i.e. gamma_i = 700 P_s^2 / f_i,nom^2): error dynamics beyond the Nyquist rate (NOTES.md).
 PAPER_GAINS = ControllerSpec(
     name="paper-gains",
     kind="backstepping",
@@ -74,15 +98,14 @@ PAPER_GAINS = ControllerSpec(
             700.0 * (210e5 / 4.0665e5) ** 2,
         ),
         theta_hi=(3.0, 1e12, 3.0),
-        observer="diff",
         observer_hz=200.0,
-        load_compensation=False,
-        desired_compensation=False,
+        valve_tau_s=0.0,
+        **_PAPER_STRUCTURE,
     ),
 )
 
 PRESETS: dict[str, ControllerSpec] = {
-    s.name: s for s in (ADAPTIVE, BACKSTEPPING, PID, ADAPTIVE_PAPER_LAW, PAPER_GAINS)
+    s.name: s for s in (ADAPTIVE, BACKSTEPPING, PID, ADAPTIVE_EXTENDED, PAPER_GAINS)
 }
 
 

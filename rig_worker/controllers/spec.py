@@ -28,6 +28,7 @@ class PidGains:
     kd_v_s_m: float = 0.0  # [V s/m]
     kff_v_s_m: float = 15.7  # [V s/m]; nominal inverse flow gain A 10 sqrt(2) / (K_v sqrt(P_s - P_L0))
     derivative_cutoff_hz: float = 100.0  # [Hz]
+    reference_lead_s: float = 0.0  # preview of the reference [s] (0: the classic baseline)
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,7 @@ class BacksteppingGains:
     deadzone_pa: float = 0.0  # |z2| below this does not adapt [Pa]
     mass_factor: float = 1.0  # M used = factor x (piston + platform + unsprung mass)
     desired_compensation: bool = True  # f1 term and its regressor use x_r' (the paper: the estimated x2)
+    reference_lead_s: float = 0.0  # preview of the reference [s], cancels the valve + I/O lag (0: off)
 
     def __post_init__(self) -> None:
         if self.observer not in ("eso", "diff"):
@@ -103,6 +105,7 @@ class ControllerSpec:
             params[:, L.PID_KD] = g.kd_v_s_m
             params[:, L.PID_KFF] = g.kff_v_s_m
             params[:, L.PID_WD] = 2 * np.pi * g.derivative_cutoff_hz
+            params[:, L.CP_LEAD] = g.reference_lead_s
             return L.KIND_PID, params, state
         if self.kind != "backstepping":
             raise ValueError(f"unknown controller kind {self.kind!r}")
@@ -127,6 +130,7 @@ class ControllerSpec:
             p[L.BS_WCF] = 2 * np.pi * g.command_filter_hz
             p[L.BS_DEADZONE] = g.deadzone_pa
             p[L.BS_DESIRED] = 1.0 if g.desired_compensation else 0.0
+            p[L.CP_LEAD] = g.reference_lead_s
         return L.KIND_BACKSTEPPING, params, state
 
 
