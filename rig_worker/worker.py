@@ -75,6 +75,10 @@ class _LeaseClock:
         self._renewed_at = time.monotonic()
         self._lock = threading.Lock()
 
+    def reset(self, sent_at: float) -> None:
+        with self._lock:
+            self._renewed_at = sent_at
+
     def renewed(self, sent_at: float) -> None:
         with self._lock:
             self._renewed_at = max(self._renewed_at, sent_at)
@@ -225,6 +229,7 @@ class Worker:
             self._check_side_tasks()
             if self.stop_event.is_set():
                 break
+            sent_at = time.monotonic()  # the lease runs from (no earlier than) this moment
             try:
                 claim = self.client.claim(self._worker_id())
             except GaveUp:
@@ -234,7 +239,7 @@ class Worker:
                 delay = min(delay * 2.0, self.config.idle_poll_max_s)
                 continue
             delay = self.config.idle_poll_min_s
-            outcome = self.execute(claim)
+            outcome = self.execute(claim, claimed_at=sent_at)
             self.outcomes.append(outcome)
             runs += 1
             if self.config.max_runs is not None and runs >= self.config.max_runs:
@@ -270,12 +275,17 @@ class Worker:
         self.on_event("registered", info)
 
     # ---- one run ----------------------------------------------------------------------------
-    def execute(self, claim: dict[str, Any]) -> RunOutcome:
-        """Execute one claimed run to its end, upload its result (unless the lease is lost)."""
+    def execute(self, claim: dict[str, Any], claimed_at: float | None = None) -> RunOutcome:
+        """Execute one claimed run to its end, upload its result (unless the lease is lost).
+
+        claimed_at: time.monotonic() when the claim request was sent (the lease's earliest start).
+        """
         run = claim["run"]
         run_id = int(run["id"])
         token = str(claim["lease_token"])
         lease = _LeaseClock(self.lease_seconds, self.config.lease_margin_s)
+        if claimed_at is not None:
+            lease.reset(claimed_at)
         heartbeat = _Heartbeat(self, run_id, token, lease, self.heartbeat_interval_s)
         heartbeat.start()
         log.info("claimed run %s", run_id)
@@ -283,6 +293,10 @@ class Worker:
         self._gui_abort.clear()
         try:
             return self._execute(claim, run_id, token, lease, heartbeat)
+        except Exception as exc:  # a bug here must not lose the run silently: fail it with the reason
+            log.error("run %s: worker error: %s", run_id, "".join(traceback.format_exception(exc)))
+            reason = f"worker error: {exc.__class__.__name__}: {exc}"
+            return self._finish(run_id, token, lease, heartbeat, "failed", reason, [], _empty_recording(), {})
         finally:
             heartbeat.finished.set()
             heartbeat.join(timeout=5.0)
