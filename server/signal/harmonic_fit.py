@@ -226,6 +226,12 @@ def fit_estimated(
     if oversample < 1 or refine_every < 0 or cyclic_rounds < 0 or final_rounds < 0 or newton_steps < 0:
         raise BadInput("oversample must be >= 1 and refine_every, rounds and newton_steps >= 0")
     n = yy.size
+    resolvable = int(2.0 * (band[1] - band[0]) * n / fs) + 1
+    if k > resolvable:
+        raise BadInput(
+            f"{k} frequencies cannot be resolved in {band[0]:g}..{band[1]:g} Hz over {n / fs:g} s: "
+            f"at most 2 x bandwidth x duration + 1 = {resolvable} (spacing half an FFT bin)"
+        )
     n_fft = spfft.next_fast_len(int(oversample) * n, real=True)
     grid_hz = np.fft.rfftfreq(n_fft, d=1.0 / fs)
     in_band = np.flatnonzero((grid_hz >= band[0]) & (grid_hz <= band[1]))

@@ -184,6 +184,8 @@ def test_bad_fit_parameters_raise_bad_input(args: dict, reason: str) -> None:
         fit_estimated(t_irregular, y, 3)
     with pytest.raises(BadInput, match="FFT bins"):
         fit_fft_bins(t, y, 300, band_hz=(1.0, 2.0))
+    with pytest.raises(BadInput, match="cannot be resolved"):
+        fit_estimated(t, y, 30, band_hz=(1.0, 2.0))  # 10 s x 1 Hz: at most 21 frequencies
     with pytest.raises(BadInput, match="unknown fit method"):
         fit_harmonics(t, y, 3, method="magic")
 
