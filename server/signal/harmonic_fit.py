@@ -444,6 +444,8 @@ class _Refiner:
                 break
         if others.size and np.min(np.abs(others - w)) < self.min_separation_w:
             return start  # refinement ran into another selected frequency: keep the start
+        if w != start and self.power(r, w) < self.power(r, start):
+            return start  # a Newton overshoot: never accept a worse frequency (keeps the fit monotone)
         return w
 
     def _golden(self, r: NDArray[np.float64], w: float, iterations: int = 20) -> float:
