@@ -28,12 +28,14 @@ from rig_worker.client import ApiError, GaveUp, LeaseLostError, WorkerClient
 from rig_worker.safety import runtime as rt
 from rig_worker.safety.config import preflight_envelope, supervisor_limits
 from rig_worker.safety.preflight import ReferenceSamples, run_preflight
-from rig_worker.safety.trips import trip_record, trip_records
+from rig_worker.safety.trips import ResetRefused, reset, trip_record, trip_records
 from server.signal.run_recording import RunRecording
 
 log = logging.getLogger("roadlab.worker")
 
 LOOP_RATE_HZ = 1000.0
+# trips that say nothing about the rig's health: they do not latch across runs
+_NOT_RIG_FAULTS = frozenset({rt.TRIP_OPERATOR_ABORT, rt.TRIP_STOP_SIGNAL, rt.TRIP_LEASE_LOST})
 
 
 class LiveViewSink(Protocol):
@@ -187,6 +189,8 @@ class Worker:
         self.stop_event = client.stop
         self.stop_reason = ""
         self._side_failure: str | None = None
+        # the last rig-fault trip (state, limits, run id), latched across runs until `reset` accepts
+        self._latched: tuple[np.ndarray, np.ndarray, int] | None = None
         self._gui_abort = threading.Event()
         self.worker_id: int | None = None
         self.lease_seconds = 15.0
@@ -344,6 +348,8 @@ class Worker:
                 return RunOutcome(run_id, "lease_lost", heartbeat.lease_lost_reason, False)
             status, reason = _verdict(session)
             events = trip_records(session.state, session.limits)
+            if int(session.state[rt.S_TRIP_CODE]) not in _NOT_RIG_FAULTS and events:
+                self._latched = (session.state.copy(), session.limits.copy(), run_id)
             return self._finish(
                 run_id, token, lease, heartbeat, status, reason, events, session.recording(), metrics
             )
@@ -387,6 +393,11 @@ class Worker:
             return f"pre-flight: rig not available: {exc}"
         except ValueError as exc:
             return f"pre-flight: the rig backend refused the run: {exc}"
+        if self._latched is not None:
+            refusal = self._reset_latch(session)
+            if refusal:
+                session.close()
+                return refusal
         report = run_preflight(
             reference,
             preflight_envelope(rig, run_limits, LOOP_RATE_HZ),
@@ -398,6 +409,22 @@ class Worker:
             session.close()
             return f"pre-flight refused: {report.reason}"
         return session, spec
+
+    def _reset_latch(self, session: RigSession) -> str | None:
+        """Clear the latched trip of an earlier run if its cause is gone; else the refusal reason."""
+        assert self._latched is not None
+        state, limits, from_run = self._latched
+        record = trip_record(state, limits)
+        try:
+            reset(state, limits, session.measure())
+        except ResetRefused as exc:
+            log.warning("latched trip of run %s not reset: %s", from_run, exc)
+            return f"pre-flight refused: latched trip of run {from_run} ({record['name'] if record else '?'}): {exc}"
+        log.info(
+            "latched %s trip of run %s reset: its cause is gone", record["name"] if record else "", from_run
+        )
+        self._latched = None
+        return None
 
     def _drive(
         self, session: RigSession, spec: RunSpec, run_id: int, heartbeat: _Heartbeat

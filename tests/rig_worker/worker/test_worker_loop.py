@@ -306,3 +306,29 @@ def test_worker_publishes_to_the_live_view_while_a_run_executes(sqlite_client) -
         assert "run" in view.handles.status.content and "100.0 %" in view.handles.status.content
     finally:
         view.stop()
+
+
+def test_a_latched_trip_blocks_the_next_run_until_its_cause_is_gone(sqlite_client) -> None:
+    client = sqlite_client
+    fault = {"fault": "position_nan", "fault_actuator": "rear", "fault_t_s": 0.7}
+    rig, ref = _setup(client, "latch", imperfections=fault)
+
+    def one_run() -> dict:
+        run = client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]}).json()
+        assert worker.execute(worker.client.claim(worker._worker_id())).run_id == run["id"]
+        return client.get(f"/api/runs/{run['id']}").json()
+
+    worker = _worker(client, "latch")
+    worker._register()
+    first = one_run()
+    assert first["state"] == "failed" and "feedback x is not a number" in first["terminal_reason"]
+    # the sensor now reads NaN at rest too: the latch may not be reset, the rig does not start
+    client.patch(f"/api/rigs/{rig['id']}", json={"imperfections": {**fault, "fault_t_s": 0.0}})
+    second = one_run()
+    assert second["state"] == "failed" and second["timestamps"]["started_at"] is None
+    assert f"latched trip of run {first['id']} (feedback_nan)" in second["terminal_reason"]
+    assert "rear feedback is not finite" in second["terminal_reason"]
+    # sensor repaired: the latch resets and the run completes
+    client.patch(f"/api/rigs/{rig['id']}", json={"imperfections": {}})
+    third = one_run()
+    assert third["state"] == "completed"
