@@ -105,6 +105,29 @@ class QualitySummary:
         )
 
 
+def summary_stats(samples: np.ndarray) -> dict[str, float]:
+    """min, max, mean, std (population) and rms of (N,) finite samples, without overflow.
+
+    Values are scaled by max |x| first, so even samples near 1e308 give finite results.
+    """
+    x = np.asarray(samples, dtype=np.float64)
+    if x.size == 0:
+        return {"min": 0.0, "max": 0.0, "mean": 0.0, "std": 0.0, "rms": 0.0}
+    lo, hi = float(x.min()), float(x.max())
+    scale = max(abs(lo), abs(hi))
+    if scale == 0.0:
+        return {"min": 0.0, "max": 0.0, "mean": 0.0, "std": 0.0, "rms": 0.0}
+    y = x / scale
+    mean_y = float(np.mean(y))
+    return {
+        "min": lo,
+        "max": hi,
+        "mean": mean_y * scale,
+        "std": float(np.std(y)) * scale,
+        "rms": float(np.sqrt(np.mean(y * y))) * scale,
+    }
+
+
 def uniform_time_quality(sample_rate_hz: float, start_s: float = 0.0) -> TimeQuality:
     dt = 1.0 / sample_rate_hz
     return TimeQuality(True, sample_rate_hz, start_s, dt, dt, dt, 0.0, 0.0, 0, (), 0)
@@ -227,8 +250,8 @@ def channel_quality(channel: ParsedChannel, time_quality: TimeQuality | None = N
             else uniform_time_quality(channel.sample_rate_hz, channel.start_s)
         )
     x = channel.samples
-    mean = float(np.mean(x)) if x.size else 0.0
-    std = float(np.std(x)) if x.size else 0.0
+    stats = summary_stats(x)
+    mean, std = stats["mean"], stats["std"]
     ratio = abs(mean) / std if std > 0 else (0.0 if mean == 0 else float("inf"))
     dup_rows = 0
     if channel.time_s is not None and x.size > 1:

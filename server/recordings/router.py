@@ -15,7 +15,7 @@ from starlette.background import BackgroundTask
 from server.config import get_settings
 from server.db import SessionDep
 from server.errors import BadInput
-from server.recordings import export, service
+from server.recordings import export, repository, service
 from server.recordings.decimate import min_max_envelope
 from server.recordings.readers import read_recording
 from server.recordings.resample import make_uniform
@@ -151,8 +151,6 @@ def list_recordings(
     ] = None,
     tag: Annotated[str | None, Query(max_length=64)] = None,
 ) -> RecordingList:
-    from server.recordings import repository
-
     rows, total = repository.page(session, limit=limit, offset=offset, surface=surface, tag=tag)
     return RecordingList(
         items=[RecordingSummary.model_validate(r, from_attributes=True) for r in rows],

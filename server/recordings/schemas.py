@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 _TAG_MAX = 64
 _TAGS_MAX = 50
@@ -28,6 +28,16 @@ def _clean_tags(tags: list[str] | None) -> list[str] | None:
     return out
 
 
+def _contains_nul(value: Any) -> bool:
+    if isinstance(value, str):
+        return "\x00" in value
+    if isinstance(value, dict):
+        return any(_contains_nul(k) or _contains_nul(v) for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return any(_contains_nul(v) for v in value)
+    return False
+
+
 class RecordingMetadata(BaseModel):
     """Descriptive metadata shared by create and update. Speeds in m/s."""
 
@@ -43,6 +53,14 @@ class RecordingMetadata(BaseModel):
     )
     notes: str | None = Field(default=None, max_length=20000)
     tags: list[str] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_nul(cls, data: Any) -> Any:
+        """PostgreSQL text cannot hold NUL characters: refuse them in any field (a 422, not a 500)."""
+        if _contains_nul(data):
+            raise ValueError("text fields must not contain NUL characters")
+        return data
 
     @field_validator("tags")
     @classmethod

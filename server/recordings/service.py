@@ -17,6 +17,7 @@ from server.errors import BadInput, Conflict, NotFound
 from server.recordings import codec, repository
 from server.recordings.dependents import dependents_of
 from server.recordings.models import ChannelData, Recording, RecordingChannel
+from server.recordings.quality import summary_stats
 from server.recordings.readers.types import ParsedChannel, ParsedRecording
 from server.recordings.schemas import RecordingCreate, RecordingUpdate
 
@@ -31,15 +32,8 @@ class LoadedChannel(NamedTuple):
 
 
 def channel_stats(samples: np.ndarray) -> dict[str, float]:
-    """min, max, mean, std (population), rms of (N,) samples, SI."""
-    x = np.asarray(samples, dtype=np.float64)
-    return {
-        "min": float(x.min()),
-        "max": float(x.max()),
-        "mean": float(x.mean()),
-        "std": float(x.std()),
-        "rms": float(np.sqrt(np.mean(x * x))),
-    }
+    """min, max, mean, std (population), rms of (N,) samples, SI (overflow-safe)."""
+    return summary_stats(samples)
 
 
 def duplicate_conflict(existing_id: int) -> Conflict:
@@ -86,6 +80,7 @@ def create_recording(
     Raises Conflict (409, ``existing_id``) for a file whose SHA-256 is already stored.
     """
     check_not_duplicate(session, sha256)
+    _check_channel_text(parsed.channels)
     locations = meta.sensor_locations or {}
     unknown = sorted(set(locations) - {c.name for c in parsed.channels})
     if unknown:
@@ -120,9 +115,9 @@ def create_recording(
         row = RecordingChannel(
             recording_id=rec.id,
             position=pos,
-            name=ch.name[:200],
-            unit=ch.unit[:50],
-            original_unit=ch.original_unit[:50],
+            name=ch.name,
+            unit=ch.unit,
+            original_unit=ch.original_unit,
             unit_known=ch.unit_known,
             sample_rate_hz=ch.sample_rate_hz,
             n_samples=ch.n_samples,
@@ -138,19 +133,42 @@ def create_recording(
     return rec
 
 
+_NAME_MAX = 200  # recording_channels.name
+_UNIT_MAX = 50  # recording_channels.unit / original_unit
+_FLOAT32_MAX = float(np.finfo(np.float32).max)  # storage format of the samples
+
+
+def _check_channel_text(channels: list[ParsedChannel]) -> None:
+    """Channel names and units must fit their columns and hold no NUL (PostgreSQL text cannot)."""
+    for ch in channels:
+        if len(ch.name) > _NAME_MAX:
+            raise BadInput(f"channel name longer than {_NAME_MAX} characters: {ch.name[:40]!r}...")
+        if len(ch.unit) > _UNIT_MAX or len(ch.original_unit) > _UNIT_MAX:
+            raise BadInput(f"unit of channel {ch.name[:40]!r} is longer than {_UNIT_MAX} characters")
+        if "\x00" in ch.name or "\x00" in ch.original_unit:
+            raise BadInput(f"channel name or unit contains a NUL character: {ch.name[:40]!r}")
+        peak = float(np.max(np.abs(ch.samples))) if ch.n_samples else 0.0
+        if peak > _FLOAT32_MAX:
+            raise BadInput(
+                f"channel {ch.name[:40]!r} reaches {peak:.3g} (SI); samples are stored as float32 (|x| <= {_FLOAT32_MAX:.3g})"
+            )
+
+
 def _json_safe(value: object) -> object:
     """Plain JSON: non-finite floats become None, tuples lists, numpy scalars Python numbers."""
     if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
+        return {str(k).replace("\x00", ""): _json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_json_safe(v) for v in value]
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not np.isfinite(value):
         return None
-    if isinstance(value, (str, int, float, bool)) or value is None:
+    if isinstance(value, str):
+        return value.replace("\x00", "")  # PostgreSQL JSON cannot hold NUL
+    if isinstance(value, (int, float, bool)) or value is None:
         return value
-    return str(value)
+    return str(value).replace("\x00", "")
 
 
 def get_recording(session: Session, recording_id: int) -> Recording:

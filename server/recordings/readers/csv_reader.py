@@ -12,6 +12,7 @@ import codecs
 import csv
 import io
 import re
+import warnings
 from dataclasses import dataclass
 from typing import IO, Any
 
@@ -222,18 +223,22 @@ def _data_line_number(chunk: str, first_line: int, index: int) -> int:
 def _parse_chunk(chunk: str, first_line: int, layout: _Layout) -> np.ndarray:
     text = chunk.replace(",", ".") if layout.decimal_comma else chunk
     try:
-        block = np.loadtxt(
-            io.StringIO(text),
-            delimiter=layout.delimiter,
-            quotechar='"' if layout.delimiter is not None else None,
-            comments="#",
-            usecols=layout.usecols if len(layout.usecols) != layout.n_fields else None,
-            dtype=np.float64,
-            ndmin=2,
-        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": a comment-only chunk
+            block = np.loadtxt(
+                io.StringIO(text),
+                delimiter=layout.delimiter,
+                quotechar='"' if layout.delimiter is not None else None,
+                comments="#",
+                usecols=layout.usecols if len(layout.usecols) != layout.n_fields else None,
+                dtype=np.float64,
+                ndmin=2,
+            )
     except (ValueError, IndexError) as exc:
         raise _diagnose(chunk, first_line, layout) from exc
-    if block.size and block.shape[1] != len(layout.usecols):
+    if block.size == 0:
+        return np.empty((0, len(layout.usecols)))
+    if block.shape[1] != len(layout.usecols):
         raise _diagnose(chunk, first_line, layout)
     bad = ~np.isfinite(block)
     if bad.any():

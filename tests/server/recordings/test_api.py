@@ -415,3 +415,29 @@ def test_client_disconnect_mid_stream_leaves_nothing(client) -> None:  # type: i
     assert all(m["status"] < 500 for m in starts)
     anyio.run(run, False)
     assert counts(client) == (0, 0, 0)
+
+
+def test_text_that_cannot_be_stored_is_4xx_on_both_backends(client) -> None:  # type: ignore[no-untyped-def]
+    long_name = "a" * 250
+    r = upload(client, f"t,{long_name}\n0,1\n1,2\n".encode(), "long.csv")
+    assert r.status_code == 422 and "longer than 200" in r.json()["detail"]
+    r = upload(client, b"t,az [" + b"m" * 60 + b"]\n0,1\n1,2\n", "unit.csv")
+    assert r.status_code == 422
+    padding = "x" * 70_000  # past the 64 KiB binary sniff
+    r = upload(client, f"t,{padding}\x00\n0,1\n1,2\n".encode(), "nul.csv")
+    assert r.status_code == 422
+    assert upload(client, csv_bytes(), "ok.csv", notes="bad\x00note").status_code == 422
+    rid = upload(client, csv_bytes(), "ok.csv").json()["id"]
+    assert client.patch(f"/api/recordings/{rid}", json={"tags": ["a\u0000b"]}).status_code == 422
+    assert client.patch(f"/api/recordings/{rid}", json={"notes": "fine"}).status_code == 200
+
+
+def test_extreme_but_finite_values_store_and_read(client) -> None:  # type: ignore[no-untyped-def]
+    r = upload(client, b"t,az\n0,1e30\n1,3e30\n2,-1e30\n", "big.csv")
+    assert r.status_code == 201, r.text
+    stats = r.json()["channels"][0]["stats"]
+    assert stats["max"] == 3e30 and stats["rms"] == pytest.approx(np.sqrt((1 + 9 + 1) / 3) * 1e30)
+    s = client.get(f"/api/recordings/{r.json()['id']}/channels/az/samples")
+    assert s.status_code == 200 and s.json()["max"][1] == pytest.approx(3e30, rel=1e-6)
+    too_big = upload(client, b"t,az\n0,1e308\n1,1.7e308\n2,-1e308\n", "huge.csv")
+    assert too_big.status_code == 422 and "float32" in too_big.json()["detail"]

@@ -161,3 +161,14 @@ def test_chunked_parse_equals_whole_file_parse(monkeypatch: pytest.MonkeyPatch) 
     lines[2345] = lines[2345].replace(",", ",oops", 1)
     with pytest.raises(BadInput, match="line 2346, column 2"):
         read("\n".join(lines))
+
+
+def test_comment_only_stretches_between_data(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(csv_reader, "CHUNK_CHARS", 64)
+    text = (
+        "t,az,ay\n0,1,2\n"
+        + "# a long comment line that fills a whole chunk on its own......\n" * 5
+        + "1,3,4\n2,5,6\n"
+    )
+    rec = read(text)
+    np.testing.assert_array_equal(rec.channel("ay").samples, [2.0, 4.0, 6.0])

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 VALID = b"time [s],az [g],ay\n0,0.1,1\n0.01,0.2,2\n0.02,0.3,3\n0.03,0.4,4\n"
 ALPHABET = st.sampled_from(
-    list(',;\t|"\n\r #.-+eE0123456789') + ["nan", "inf", "1e999", "\ufeff", "\x00", "\u00e9", "t", "[g]"]
+    list(',;\t|"\n\r #.-+eE0123456789')
+    + ["nan", "inf", "1e999", "9e307", "-3.5e38", "\ufeff", "\x00", "\u00e9", "t", "[g]"]
 )
 SETTINGS = settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]

@@ -140,3 +140,17 @@ def test_envelope_preserves_peaks_against_slow_oracle() -> None:
         assert env.value[k] == pytest.approx(seg.mean())
     small = min_max_envelope(t[:10], x[:10], 300)
     assert not small.decimated and np.array_equal(small.value, x[:10])
+
+
+def test_summary_stats_against_numpy_and_without_overflow() -> None:
+    from server.recordings.quality import summary_stats
+
+    x = np.random.default_rng(8).normal(3.0, 2.0, 10_000)
+    s = summary_stats(x)
+    assert s["mean"] == pytest.approx(np.mean(x), rel=1e-12)
+    assert s["std"] == pytest.approx(np.std(x), rel=1e-12)
+    assert s["rms"] == pytest.approx(np.sqrt(np.mean(x**2)), rel=1e-12)
+    huge = np.array([1e308, 1.5e308, -1e308, 1.7e308])
+    h = summary_stats(huge)
+    assert all(np.isfinite(v) for v in h.values())
+    assert h["mean"] == pytest.approx(np.mean(huge / 1e300) * 1e300, rel=1e-12)
