@@ -29,7 +29,6 @@ from server.signal.envelope import RigEnvelope
 from server.signal.reference import (
     ActuatorSource,
     ReferenceSamples,
-    ReferenceUsage,
     ShapedReference,
     ShapingOptions,
     shape_reference,
@@ -127,7 +126,7 @@ def _fit_actuators(session: Session, ref: RigReference) -> tuple[ActuatorSource,
 
 
 def _upload_actuators(ref: RigReference) -> tuple[ActuatorSource, ActuatorSource]:
-    if ref.samples_npz is None:  # pragma: no cover - guarded at creation
+    if ref.samples_npz is None:  # only rows not made by this service
         raise BadInput(f"reference {ref.id} has no stored samples")
     with np.load(io.BytesIO(ref.samples_npz), allow_pickle=False) as z:
         t, x = np.asarray(z["t_s"], dtype=float), np.asarray(z["x_m"], dtype=float)
@@ -305,9 +304,12 @@ def shaped_reference(session: Session, reference_id: int) -> ShapedReference:
     row = repository.get(session, reference_id, with_samples=True)
     assert row is not None
     front, rear = _upload_actuators(row) if row.kind == "upload" else _fit_actuators(session, row)
-    shaped = ShapedReference.rebuild(
-        front, rear, RigEnvelope.from_dict(row.envelope), row.parameters, ReferenceUsage.from_dict(row.usage)
-    )
+    try:
+        shaped = ShapedReference.rebuild(front, rear, RigEnvelope.from_dict(row.envelope), row.parameters)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise BadInput(
+            f"reference {row.id} cannot be rebuilt: its stored parameters are incomplete ({exc})"
+        ) from None
     with _cache_lock:
         _cache[key] = shaped
         while len(_cache) > _CACHE_SIZE:

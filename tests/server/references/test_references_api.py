@@ -232,3 +232,26 @@ def test_dependents_refuse_deletion(client):
     assert client.delete(f"/api/references/{spare['id']}").status_code == 204
     assert client.get(f"/api/references/{spare['id']}").status_code == 404
     assert client.get(f"/api/references/{spare['id']}/samples").status_code == 404
+
+
+def test_incomplete_rows_give_4xx_not_5xx(client):
+    from server.db import new_session, utcnow
+    from server.references.models import RigReference
+
+    with new_session() as session:
+        row = RigReference(
+            name="made by hand",
+            kind="upload",
+            rear_delay_s=0.0,
+            envelope={},
+            options={},
+            parameters={},
+            usage={},
+            duration_s=1.0,
+            created_at=utcnow(),
+        )
+        session.add(row)
+        session.commit()
+        rid = row.id
+    r = client.get(f"/api/references/{rid}/samples")
+    assert r.status_code == 422 and "no stored samples" in r.text
