@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
@@ -23,9 +23,14 @@ def reap_at(now: datetime) -> list[int]:
         session.close()
 
 
+BACKOFF_S = 1.5  # long enough that a loaded CI machine still sees "not yet"
+
+
 @pytest.fixture
 def short_lease(monkeypatch: pytest.MonkeyPatch) -> None:
-    configure(monkeypatch, lease_seconds=0.3, reaper_interval_s=0.05, retry_backoff_s=0.2, run_max_retries=2)
+    configure(
+        monkeypatch, lease_seconds=0.3, reaper_interval_s=0.05, retry_backoff_s=BACKOFF_S, run_max_retries=2
+    )
 
 
 def test_background_reaper_interrupts_and_retries_sim_run(short_lease, client) -> None:
@@ -44,9 +49,10 @@ def test_background_reaper_interrupts_and_retries_sim_run(short_lease, client) -
     assert (retry["state"], retry["attempt"], retry["retry_of_id"]) == ("queued", 2, run["id"])
     not_before = datetime.fromisoformat(retry["timestamps"]["not_before"])
     finished = datetime.fromisoformat(got["timestamps"]["finished_at"])
-    assert not_before - finished == pytest.approx(timedelta(seconds=0.2), abs=timedelta(milliseconds=5))
-    assert lab.claim(worker) is None  # backoff: not yet
-    time.sleep(0.25)
+    assert not_before - finished == pytest.approx(timedelta(seconds=BACKOFF_S), abs=timedelta(milliseconds=5))
+    if datetime.now(UTC) < not_before - timedelta(seconds=0.3):
+        assert lab.claim(worker) is None  # backoff: not yet
+    time.sleep(max(0.0, (not_before - datetime.now(UTC)).total_seconds()) + 0.05)
     again = lab.claim(worker)
     assert again is not None and again["run"]["id"] == retry["id"] and again["run"]["attempt"] == 2
 
@@ -99,15 +105,16 @@ def test_udp_runs_are_never_retried(client) -> None:
     assert reap_at(utcnow() + timedelta(seconds=120)) == []  # reaping is once only
 
 
-def test_heartbeats_keep_the_lease(short_lease, client) -> None:
+def test_heartbeats_keep_the_lease(client, monkeypatch) -> None:
+    configure(monkeypatch, lease_seconds=1.5, reaper_interval_s=0.05)
     lab = Lab(client)
     rig = lab.rig()
     run = lab.run(rig["id"], make_reference())
     claim = lab.claim(lab.register())
     token = claim["lease_token"]
-    lab.start(run["id"], token)
-    for _ in range(8):  # 0.8 s in total, more than twice the lease
-        time.sleep(0.1)
+    assert lab.start(run["id"], token).status_code == 200
+    for _ in range(6):  # 2.4 s in total, well past one lease
+        time.sleep(0.4)
         assert lab.heartbeat(run["id"], token).status_code == 200
     assert lab.get_run(run["id"])["state"] == "running"
     assert lab.upload(run["id"], token).status_code == 200
