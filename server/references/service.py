@@ -329,6 +329,9 @@ def sample_reference(
     shaped = shaped_reference(session, reference_id)
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise BadInput(f"rate must be > 0 Hz, got {rate_hz!r}")
+    for label, value in (("start", start_s), ("end", end_s)):
+        if value is not None and not math.isfinite(value):
+            raise BadInput(f"{label} must be a finite number of seconds, got {value!r}")
     lo = 0.0 if start_s is None else max(start_s, 0.0)
     hi = shaped.duration_s + 1.0 / rate_hz if end_s is None else min(end_s, shaped.duration_s + 1.0 / rate_hz)
     expected = (hi - lo) * rate_hz + 1

@@ -74,6 +74,8 @@ def test_npz_samples_match_json_and_ranges_line_up(client):
     fast = client.get(f"/api/references/{rid}/samples", params={"rate": 2000, "end": 1.0}).json()
     assert len(fast["t_s"]) == 2001
     assert client.get(f"/api/references/{rid}/samples", params={"rate": 0}).status_code == 422
+    for bad in ({"start": "nan"}, {"end": "inf"}, {"start": 5.0, "end": 4.0}, {"format": "csv"}):
+        assert client.get(f"/api/references/{rid}/samples", params=bad).status_code == 422, bad
     big = client.get(f"/api/references/{rid}/samples", params={"rate": 100000})
     assert big.status_code == 422 and "start and end" in big.text
 
@@ -198,6 +200,14 @@ def test_upload_a_displacement_csv(client):
     )
     assert bad.status_code == 422 and "row 3" in bad.text
     assert client.post("/api/references/upload", json={}).status_code == 415
+    binary = client.post(
+        "/api/references/upload", files={"file": ("r.csv", b"\xff\xfe\x00\x81junk", "text/csv")}
+    )
+    assert binary.status_code == 422 and "UTF-8" in binary.text
+    short = client.post(
+        "/api/references/upload", files={"file": ("r.csv", b"t,x_front,x_rear\n0,0,0\n1,0,0\n", "text/csv")}
+    )
+    assert short.status_code == 422 and "at least 16 samples" in short.text
     unknown = client.post(
         "/api/references/upload",
         files={"file": ("r.csv", _displacement_csv(), "text/csv")},
