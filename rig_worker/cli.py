@@ -94,6 +94,22 @@ def run(args: argparse.Namespace) -> int:
     from server import __version__
 
     backend = _backend(kind, address)
+    client = WorkerClient(args.server)
+    worker: Worker | None = None
+    stop_reason = ""
+
+    def _on_signal(
+        signum: int, _frame: Any
+    ) -> None:  # installed first: a stop during warm-up is graceful too
+        nonlocal stop_reason
+        stop_reason = f"signal {signal.Signals(signum).name}"
+        if worker is not None:
+            worker.request_stop(stop_reason)
+        else:
+            client.stop.set()
+
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
     backend.warm_up()
     live_view = None
     if not args.no_viser:
@@ -102,8 +118,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             live_view = LiveView.start(host=args.viser_host, port=args.viser_port)
         except OSError as exc:
+            client.close()
             raise CliError(f"live view cannot bind {args.viser_host}:{args.viser_port}: {exc}") from None
-    client = WorkerClient(args.server)
     config = WorkerConfig(
         rig_name=name,
         rig_kind=kind,
@@ -113,14 +129,10 @@ def run(args: argparse.Namespace) -> int:
         software_version=f"roadlab {__version__}",
     )
     worker = Worker(config, backend, client, live_view=live_view)
+    if stop_reason:
+        worker.request_stop(stop_reason)
     if live_view is not None:
         live_view.on_abort = worker.request_abort
-
-    def _on_signal(signum: int, _frame: Any) -> None:
-        worker.request_stop(f"signal {signal.Signals(signum).name}")
-
-    signal.signal(signal.SIGTERM, _on_signal)
-    signal.signal(signal.SIGINT, _on_signal)
     try:
         return worker.run()
     except ApiError as exc:  # e.g. 404 for an unknown udp rig, or this worker unknown after a DB reset
