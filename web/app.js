@@ -117,7 +117,7 @@ async function showFit(id) {
     {xLabel: "t [s]", yLabel: "a [m/s²]"}));
   const sp = fit.spectrum;
   if (sp) parts.push(el("h3", {}, "Amplitude spectrum"), linePlot(
-    [{x: sp.frequency_hz, y: sp.measured, label: "measured"}, {x: sp.frequency_hz, y: sp.fitted, label: "fitted"}],
+    [{x: sp.frequencies_hz, y: sp.measured, label: "measured"}, {x: sp.frequencies_hz, y: sp.fitted, label: "fitted"}],
     {xLabel: "f [Hz]", yLabel: "amplitude [m/s²]", logY: true}));
   if (fit.r2_vs_k) parts.push(el("h3", {}, "R² vs number of frequencies"), linePlot(
     [{x: fit.r2_vs_k.map((_, i) => i + 1), y: fit.r2_vs_k, label: "R²"}], {xLabel: "K", yLabel: "R² [-]"}));

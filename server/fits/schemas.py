@@ -91,7 +91,9 @@ class FitRead(FitSummary):
     coefficients: list[dict[str, float]] = Field(
         description="per frequency (single series); empty if segmented"
     )
-    spectra: dict[str, Any] = Field(description="measured / fitted / residual amplitude spectra (decimated)")
+    spectrum: dict[str, Any] = Field(
+        description="amplitude spectra on one axis: frequencies_hz, measured, fitted, residual (decimated, peak hold)"
+    )
     r2_vs_k: list[float] | None
     segments: list[dict[str, Any]] | None = Field(
         None, description="segmented: window bounds and R^2 per segment"

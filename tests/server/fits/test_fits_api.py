@@ -21,7 +21,7 @@ def test_fit_recovers_the_known_sinusoids(client):
     np.testing.assert_allclose(amp, [p[1] for p in FRONT], rtol=0.02)
     assert [row["frequency_hz"] for row in fit["coefficients"]] == pytest.approx(f.tolist())
     assert len(fit["r2_vs_k"]) == 3 and fit["r2_vs_k"][-1] == pytest.approx(fit["r2"])
-    spectra = fit["spectra"]
+    spectra = fit["spectrum"]
     assert len(spectra["frequencies_hz"]) == len(spectra["measured"]) == len(spectra["residual"]) <= 1024
     peak = spectra["frequencies_hz"][int(np.argmax(spectra["measured"]))]
     assert peak == pytest.approx(3.0, abs=0.2)
