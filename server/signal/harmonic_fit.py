@@ -253,15 +253,13 @@ def fit_estimated(
     r2_vs_k: list[float] = []
     for added in range(1, k + 1):
         spectrum = np.abs(spfft.rfft(residual, n=n_fft)[in_band])
-        w0 = 2.0 * np.pi * grid_hz[in_band[int(np.argmax(spectrum))]]
-        w = refiner.refine(residual, w0, others=ls.omegas)
-        ls.append(w)
+        ls.append(_next_frequency(refiner, residual, spectrum, 2.0 * np.pi * grid_hz[in_band], ls.omegas))
         ls.solve()
         residual = ls.residual()
         if refine_every and added % refine_every == 0 and added < k:
             for _ in range(cyclic_rounds):
                 residual = _cyclic_refinement(ls, refiner, residual)
-        r2_vs_k.append(ls.r2())
+        r2_vs_k.append(1.0 - float(residual @ residual) / ls.ss_tot if ls.ss_tot > 0 else 1.0)
         if stop_at_r2 is not None and r2_vs_k[-1] >= stop_at_r2:
             break
     for _ in range(final_rounds):
@@ -465,6 +463,28 @@ class _Refiner:
                 pd = self.power(r, d)
         best = 0.5 * (a + b)
         return best if self.power(r, best) >= self.power(r, w) else w
+
+
+def _next_frequency(
+    refiner: _Refiner,
+    residual: NDArray[np.float64],
+    spectrum: NDArray[np.float64],
+    grid_w: NDArray[np.float64],
+    chosen_w: NDArray[np.float64],
+    candidates: int = 8,
+) -> float:
+    """The refined frequency (rad/s) of the largest residual peak that is not on top of a chosen one.
+
+    Peaks are tried largest first among the ``candidates`` largest grid values; one whose
+    refined frequency lies within the minimum separation of a chosen frequency would make the
+    normal equations singular, so the next peak is taken instead.
+    """
+    top = np.argsort(spectrum)[::-1][:candidates]
+    for j in top:
+        w = refiner.refine(residual, float(grid_w[j]), others=chosen_w)
+        if not chosen_w.size or np.min(np.abs(chosen_w - w)) >= refiner.min_separation_w:
+            return w
+    return float(grid_w[top[0]])
 
 
 def _cyclic_refinement(
