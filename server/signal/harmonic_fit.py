@@ -226,7 +226,7 @@ def fit_estimated(
     if oversample < 1 or refine_every < 0 or cyclic_rounds < 0 or final_rounds < 0 or newton_steps < 0:
         raise BadInput("oversample must be >= 1 and refine_every, rounds and newton_steps >= 0")
     n = yy.size
-    resolvable = int(2.0 * (band[1] - band[0]) * n / fs) + 1
+    resolvable = int(np.floor(2.0 * (band[1] - band[0]) * n / fs + 1e-9)) + 1
     if k > resolvable:
         raise BadInput(
             f"{k} frequencies cannot be resolved in {band[0]:g}..{band[1]:g} Hz over {n / fs:g} s: "
