@@ -13,7 +13,7 @@ from pydantic import ValidationError
 from starlette.background import BackgroundTask
 
 from server.config import get_settings
-from server.db import SessionDep
+from server.db import SessionDep, new_session
 from server.errors import BadInput
 from server.recordings import export, repository, service
 from server.recordings.decimate import min_max_envelope
@@ -99,6 +99,11 @@ def _create_fields(fields: dict[str, str]) -> RecordingCreate:
         raise BadInput(_validation_detail(exc)) from None
 
 
+def _precheck_duplicate(sha256: str) -> None:
+    with new_session() as session:
+        service.check_not_duplicate(session, sha256)
+
+
 def _read(rec: Any) -> RecordingRead:
     return RecordingRead.model_validate(rec, from_attributes=True)
 
@@ -111,7 +116,9 @@ async def create_recording(request: Request, session: SessionDep) -> RecordingRe
         meta = _create_fields(form.fields)
         assert form.file is not None
         upload = form.file
-        await run_in_threadpool(service.check_not_duplicate, session, upload.sha256)
+        # Early 409 in a short session of its own: the request's session must not open its
+        # transaction (on SQLite: take the write lock) before the slow parsing is done.
+        await run_in_threadpool(_precheck_duplicate, upload.sha256)
 
         def parse() -> Any:
             parsed = read_recording(
@@ -119,9 +126,9 @@ async def create_recording(request: Request, session: SessionDep) -> RecordingRe
             )
             if meta.resample or meta.resample_rate_hz:
                 parsed = make_uniform(parsed, meta.resample_rate_hz)
-            return parsed
+            return parsed, service.encode_recording(parsed)
 
-        parsed = await run_in_threadpool(parse)
+        parsed, encoded = await run_in_threadpool(parse)
         if meta.name is None:
             meta = meta.model_copy(update={"name": PurePath(upload.filename).stem[:200] or upload.filename})
 
@@ -133,6 +140,7 @@ async def create_recording(request: Request, session: SessionDep) -> RecordingRe
                 original_filename=upload.filename,
                 sha256=upload.sha256,
                 size_bytes=upload.size_bytes,
+                encoded=encoded,
             )
             return _read(rec)
 

@@ -6,6 +6,7 @@ and rolls back on any error, so a failed store leaves no row behind.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -46,24 +47,53 @@ def check_not_duplicate(session: Session, sha256: str) -> None:
         raise duplicate_conflict(existing)
 
 
-def _store_channel_data(session: Session, channel_id: int, ch: ParsedChannel) -> None:
+@dataclass(frozen=True)
+class EncodedChunk:
+    first_sample: int
+    n_samples: int
+    samples: bytes
+    time_s: bytes | None
+
+
+def encode_channel(ch: ParsedChannel) -> list[EncodedChunk]:
+    """Compress a channel into storage chunks (CPU work; done before the write transaction
+    by the upload so the database write lock is held only for the inserts)."""
     step = codec.CHUNK_SAMPLES
-    for k, first in enumerate(range(0, ch.n_samples, step)):
+    out = []
+    for first in range(0, ch.n_samples, step):
         part = ch.samples[first : first + step]
         time_part = ch.time_s[first : first + step] if ch.time_s is not None else None
+        out.append(
+            EncodedChunk(
+                first_sample=first,
+                n_samples=int(part.size),
+                samples=codec.encode(part, codec.SAMPLES_ENCODING),
+                time_s=codec.encode(time_part, codec.TIME_ENCODING) if time_part is not None else None,
+            )
+        )
+    return out
+
+
+def encode_recording(parsed: ParsedRecording) -> list[list[EncodedChunk]]:
+    """Storage chunks of every channel, in channel order."""
+    return [encode_channel(ch) for ch in parsed.channels]
+
+
+def _store_channel_data(session: Session, channel_id: int, chunks: list[EncodedChunk]) -> None:
+    for k, chunk in enumerate(chunks):
         session.add(
             ChannelData(
                 channel_id=channel_id,
                 chunk_index=k,
-                first_sample=first,
-                n_samples=int(part.size),
+                first_sample=chunk.first_sample,
+                n_samples=chunk.n_samples,
                 encoding=codec.SAMPLES_ENCODING,
-                samples=codec.encode(part, codec.SAMPLES_ENCODING),
-                time_encoding=codec.TIME_ENCODING if time_part is not None else None,
-                time_s=codec.encode(time_part, codec.TIME_ENCODING) if time_part is not None else None,
+                samples=chunk.samples,
+                time_encoding=codec.TIME_ENCODING if chunk.time_s is not None else None,
+                time_s=chunk.time_s,
             )
         )
-        session.flush()  # one chunk at a time: the encoded blobs do not pile up in the session
+        session.flush()  # one chunk at a time: rows do not pile up in the session
 
 
 def create_recording(
@@ -74,10 +104,12 @@ def create_recording(
     original_filename: str,
     sha256: str,
     size_bytes: int,
+    encoded: list[list[EncodedChunk]] | None = None,
 ) -> Recording:
     """Insert the recording, its channels and their samples (float32 SI) in the caller's transaction.
 
-    Raises Conflict (409, ``existing_id``) for a file whose SHA-256 is already stored.
+    ``encoded`` (from :func:`encode_recording`) may be computed beforehand, outside the
+    transaction. Raises Conflict (409, ``existing_id``) for a file whose SHA-256 is already stored.
     """
     check_not_duplicate(session, sha256)
     _check_channel_text(parsed.channels)
@@ -128,7 +160,7 @@ def create_recording(
         )
         session.add(row)
         session.flush()
-        _store_channel_data(session, row.id, ch)
+        _store_channel_data(session, row.id, encoded[pos] if encoded is not None else encode_channel(ch))
     session.refresh(rec, attribute_names=["channels"])
     return rec
 

@@ -359,11 +359,11 @@ def test_failure_while_storing_leaves_nothing(
     original = service._store_channel_data
     calls = {"n": 0}
 
-    def failing(session, channel_id, ch):  # type: ignore[no-untyped-def]
+    def failing(session, channel_id, chunks):  # type: ignore[no-untyped-def]
         calls["n"] += 1
         if calls["n"] == 3:
             raise RuntimeError("disk full (simulated)")
-        original(session, channel_id, ch)
+        original(session, channel_id, chunks)
 
     monkeypatch.setattr(service, "_store_channel_data", failing)
     with pytest.raises(RuntimeError, match="simulated"):
@@ -441,3 +441,36 @@ def test_extreme_but_finite_values_store_and_read(client) -> None:  # type: igno
     assert s.status_code == 200 and s.json()["max"][1] == pytest.approx(3e30, rel=1e-6)
     too_big = upload(client, b"t,az\n0,1e308\n1,1.7e308\n2,-1e308\n", "huge.csv")
     assert too_big.status_code == 422 and "float32" in too_big.json()["detail"]
+
+
+def test_sqlite_write_lock_is_free_while_the_upload_is_parsed(sqlite_url: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Workers heartbeat while big files are parsed: the upload must not hold SQLite's write lock then."""
+    import sqlite3
+
+    from fastapi.testclient import TestClient
+
+    from server.main import create_app
+    from server.migrate import upgrade
+    from server.recordings import router
+
+    upgrade(sqlite_url)
+    db_path = sqlite_url.removeprefix("sqlite:///")
+    real = router.read_recording
+    seen: list[str] = []
+
+    def probing_reader(*args, **kwargs):  # type: ignore[no-untyped-def]
+        other = sqlite3.connect(db_path, timeout=0.2, isolation_level=None)
+        try:
+            other.execute("BEGIN IMMEDIATE")  # fails with 'database is locked' if the request holds it
+            other.execute("ROLLBACK")
+            seen.append("free")
+        finally:
+            other.close()
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(router, "read_recording", probing_reader)
+    with TestClient(create_app()) as c:
+        first = upload(c, csv_bytes(seed=1))
+        assert first.status_code == 201
+        assert upload(c, csv_bytes(seed=1)).status_code == 409  # the pre-check still answers early
+    assert seen == ["free"]
