@@ -80,9 +80,11 @@ def _is_number(text: str, decimal_comma: bool = False) -> bool:
     return True
 
 
-def _read_head_lines(text: io.TextIOWrapper) -> list[tuple[int, str]]:
-    """Up to SNIFF_LINES non-blank, non-comment lines with their 1-based line numbers."""
+def _read_head_lines(text: io.TextIOWrapper) -> tuple[list[tuple[int, str]], str | None]:
+    """Up to SNIFF_LINES non-blank, non-comment lines with their 1-based line numbers, and the
+    delimiter of an Excel ``sep=;`` line before the header (None if there is none)."""
     out: list[tuple[int, str]] = []
+    forced: str | None = None
     lineno = 0
     while len(out) < SNIFF_LINES:
         line = text.readline(MAX_LINE_CHARS + 1)
@@ -94,17 +96,21 @@ def _read_head_lines(text: io.TextIOWrapper) -> list[tuple[int, str]]:
         stripped = line.strip()
         if not stripped or (not out and stripped.startswith(("#", "//"))):
             continue
+        sep = line.rstrip("\r\n")
+        if not out and forced is None and len(sep) == 5 and sep.lower().startswith("sep="):
+            forced = sep[4]
+            continue
         out.append((lineno, line.rstrip("\r\n")))
-    return out
+    return out, forced
 
 
-def _sniff_layout(lines: list[tuple[int, str]]) -> _Layout:
+def _sniff_layout(lines: list[tuple[int, str]], forced: str | None = None) -> _Layout:
     if not lines:
         raise BadInput("empty file: no header and no data")
     header_no, header = lines[0]
     data = lines[1:] or lines[:1]
     best: tuple[str | None, int] | None = None
-    for delim in (*DELIMITERS, None):
+    for delim in (forced,) if forced is not None else (*DELIMITERS, None):
         try:
             counts = {len(_split(line, delim)) for _, line in lines}
         except csv.Error:
@@ -115,7 +121,7 @@ def _sniff_layout(lines: list[tuple[int, str]]) -> _Layout:
                 break  # an explicit delimiter that splits every line consistently wins
     if best is None:
         # one column, or inconsistent rows: pick what splits the header like the first data row
-        delim = next((d for d in DELIMITERS if d in header), ",")
+        delim = forced or next((d for d in DELIMITERS if d in header), ",")
         for no, line in lines:
             try:
                 _split(line, delim)
@@ -290,8 +296,8 @@ def _read_text(
     time_column: str | None,
     encoding: str,
 ) -> tuple[list[ParsedChannel], dict[str, Any]]:
-    head = _read_head_lines(text)
-    layout = _sniff_layout(head)
+    head, forced = _read_head_lines(text)
+    layout = _sniff_layout(head, forced)
     text.seek(0)
     # Skip to the first data line.
     for lineno in range(1, layout.first_data_line):

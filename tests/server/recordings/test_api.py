@@ -443,7 +443,9 @@ def test_extreme_but_finite_values_store_and_read(client) -> None:  # type: igno
     assert too_big.status_code == 422 and "float32" in too_big.json()["detail"]
 
 
-def test_sqlite_write_lock_is_free_while_the_upload_is_parsed(sqlite_url: str, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_sqlite_write_lock_is_free_while_the_upload_is_parsed(
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Workers heartbeat while big files are parsed: the upload must not hold SQLite's write lock then."""
     import sqlite3
 

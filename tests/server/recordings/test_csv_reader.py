@@ -172,3 +172,13 @@ def test_comment_only_stretches_between_data(monkeypatch: pytest.MonkeyPatch) ->
     )
     rec = read(text)
     np.testing.assert_array_equal(rec.channel("ay").samples, [2.0, 4.0, 6.0])
+
+
+def test_excel_sep_line_and_whitespace_columns() -> None:
+    rec = read("sep=;\r\nt;az [g]\r\n0;1,5\r\n1;2\r\n")
+    assert rec.metadata["delimiter"] == ";"
+    np.testing.assert_allclose(rec.channel("az").samples, np.array([1.5, 2.0]) * G)
+    ws = read("t   az  ay\n0   1   2\n0.5 3   4\n")
+    assert ws.metadata["delimiter"] == "whitespace" and ws.channel("ay").sample_rate_hz == 2.0
+    with pytest.raises(BadInput, match="line 4 has 1 fields"):
+        read("sep=;\nt;az\n0;1\n1\n2;3\n")
