@@ -233,7 +233,7 @@ def fit_estimated(
             f"at most 2 x bandwidth x duration + 1 = {resolvable} (spacing half an FFT bin)"
         )
     n_fft = spfft.next_fast_len(int(oversample) * n, real=True)
-    grid_hz = np.fft.rfftfreq(n_fft, d=1.0 / fs)
+    grid_hz = np.asarray(np.fft.rfftfreq(n_fft, d=1.0 / fs), dtype=float)
     in_band = np.flatnonzero((grid_hz >= band[0]) & (grid_hz <= band[1]))
     if in_band.size == 0:
         raise BadInput(f"the band {band[0]:g}..{band[1]:g} Hz holds no frequency of the search grid")

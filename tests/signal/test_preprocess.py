@@ -48,7 +48,14 @@ def test_steps_replay_exactly_and_survive_json() -> None:
     rng = np.random.default_rng(2)
     raw = rng.standard_normal(int(40 * FS)) + 0.01 * np.arange(int(40 * FS))
     pre = preprocess(raw, FS, band_hz=(0.5, 25.0), resample_hz=200.0, start_s=5.0, end_s=25.0)
-    assert [s.name for s in pre.steps] == ["detect_clipping", "detrend", "bandpass", "resample", "window", "detrend"]
+    assert [s.name for s in pre.steps] == [
+        "detect_clipping",
+        "detrend",
+        "bandpass",
+        "resample",
+        "window",
+        "detrend",
+    ]
     assert pre.sample_rate_hz == 200.0
     assert pre.t0_s == pytest.approx(5.0)
     assert pre.n == 4000

@@ -32,7 +32,9 @@ def belgian_lf(shared_data):
 
 @pytest.fixture(scope="module")
 def segmented(belgian_lf):
-    return fit_segmented(belgian_lf.time_s, belgian_lf.samples, k=72, window_s=10.0, overlap_s=2.0, band_hz=(0.5, 25.0))
+    return fit_segmented(
+        belgian_lf.time_s, belgian_lf.samples, k=72, window_s=10.0, overlap_s=2.0, band_hz=(0.5, 25.0)
+    )
 
 
 def test_smoothstep_is_c3_with_the_right_end_values() -> None:
@@ -81,7 +83,9 @@ def test_value_and_three_derivatives_are_continuous_at_every_seam(segmented) -> 
     # the check can fail: neighbouring segments alone disagree at the seams by far more than that
     for j, tau in enumerate(model.starts_s[1:]):
         mismatch = abs(model.segments[j].acceleration(tau) - model.segments[j + 1].acceleration(tau))
-        assert mismatch > 1e-3 * np.sqrt(np.mean(segmented.fits[0].series.acceleration(np.linspace(0, 10, 999)) ** 2))
+        assert mismatch > 1e-3 * np.sqrt(
+            np.mean(segmented.fits[0].series.acceleration(np.linspace(0, 10, 999)) ** 2)
+        )
 
 
 def test_blended_derivatives_are_exact(segmented) -> None:
@@ -129,8 +133,9 @@ def test_models_round_trip_through_json_exactly(segmented) -> None:
     for order in range(4):
         np.testing.assert_array_equal(back.displacement(t, order), model.displacement(t, order))
     single = model.segments[0]
-    np.testing.assert_array_equal(model_from_dict(json.loads(json.dumps(single.to_dict()))).acceleration(t),
-                                  single.acceleration(t))
+    np.testing.assert_array_equal(
+        model_from_dict(json.loads(json.dumps(single.to_dict()))).acceleration(t), single.acceleration(t)
+    )
     with pytest.raises(BadInput):
         model_from_dict({"kind": "segmented", "segments": []})
     with pytest.raises(BadInput):
