@@ -54,8 +54,9 @@ def pending_run(session: Session, campaign_id: int) -> Run | None:
 
 def advance(session: Session, campaign: Campaign, now: datetime) -> Run | None:
     """Materialise the campaign's next run if it is active and has none pending; the new run."""
+    from server.rigs.service import get_rig
     from server.runs.reference_source import load_reference
-    from server.runs.service import get_rig, new_run
+    from server.runs.service import new_run
 
     if campaign.state != "active" or pending_run(session, campaign.id) is not None:
         return None

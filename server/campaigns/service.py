@@ -13,12 +13,13 @@ from server.campaigns.models import Campaign, CampaignBlock
 from server.campaigns.schemas import BlockRead, CampaignCreate, CampaignList, CampaignProgress, CampaignRead
 from server.db import utcnow
 from server.errors import BadInput, Conflict, NotFound
+from server.rigs.service import get_rig
 from server.runs import repository as run_repository
 from server.runs.lifecycle import transition
 from server.runs.models import ACTIVE_STATES, Run
 from server.runs.reference_source import load_reference
 from server.runs.schemas import ControllerSpec
-from server.runs.service import after_terminal, checked_limits, get_rig
+from server.runs.service import after_terminal, checked_limits
 
 UNSUCCESSFUL = ("failed", "aborted", "interrupted")
 

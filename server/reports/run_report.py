@@ -29,7 +29,7 @@ def _numeric_safe(arr: NDArray[Any]) -> Any:
     """A numeric array as nested lists, non-finite entries as None."""
     if arr.dtype.kind != "f" or np.isfinite(arr).all():
         return arr.tolist()
-    return np.where(np.isfinite(arr), arr, None).tolist()
+    return np.where(np.isfinite(arr), arr.astype(object), np.array(None, dtype=object)).tolist()
 
 
 def json_safe(value: Any) -> Any:

@@ -13,6 +13,7 @@ from server.db import utcnow
 from server.errors import BadInput, NotFound
 from server.rigs.models import Rig
 from server.rigs.schemas import RigGeometry, RigLimitOverrides, RigLimits
+from server.rigs.service import get_rig
 from server.runs import repository
 from server.runs.lifecycle import transition
 from server.runs.limits import effective_limits, envelope_violations
@@ -27,13 +28,6 @@ from server.runs.schemas import (
     RunTimestamps,
     RunTraceability,
 )
-
-
-def get_rig(session: Session, rig_id: int) -> Rig:
-    rig = session.get(Rig, rig_id)
-    if rig is None:
-        raise NotFound(f"rig {rig_id} not found")
-    return rig
 
 
 def checked_limits(rig: Rig, reference: ReferenceInfo, overrides: RigLimitOverrides) -> RigLimits:
