@@ -43,6 +43,8 @@ DEFAULT_LOOP_RATE_HZ = 1000.0  # sampling rate for workers [Hz] (paper: 1 kHz)
 MAX_SAMPLE_RATE_HZ = 100_000.0
 _CHUNK = 16_384  # evaluation chunk (bounds memory for harmonic sums: chunk x K)
 _SCALE_SAFETY = 1.0 - 1e-9  # scaling to a limit lands just inside it
+_GRID_POINTS_PER_PERIOD = 40  # the check grid resolves the fastest content this finely
+MAX_CHECK_RATE_HZ = 50_000.0
 
 
 @runtime_checkable
@@ -108,7 +110,8 @@ class ShapingOptions:
     scale_to_acceleration : scale down to the acceleration limit instead of refusing
     fade_s : fade-in and fade-out duration [s], > 0
     start_s, end_s : window in front-source time [s]; default: all the sources' domains allow
-    check_rate_hz : grid for the limit checks [Hz]
+    check_rate_hz : grid for the limit checks [Hz]; raised to 40 points per period of the
+        sources' fastest content where that is known (harmonic frequencies, spline knots)
     """
 
     scale: float = 1.0
@@ -379,6 +382,21 @@ class ShapedReference:
 # ---- shaping ---------------------------------------------------------------------------------------
 
 
+def _content_hz(source: object) -> float:
+    """Fastest content of a source [Hz] where it is known, else 0."""
+    if isinstance(source, HarmonicSeries):
+        return float(source.frequencies_hz.max()) if source.k else 0.0
+    if isinstance(source, SegmentedHarmonicModel):
+        return max(_content_hz(s) for s in source.segments)
+    spacing = getattr(source, "knot_spacing_s", None)
+    return 1.0 / spacing if spacing else 0.0  # a spline cannot wiggle faster than its knots
+
+
+def _check_rate(front: ActuatorSource, rear: ActuatorSource, requested_hz: float) -> float:
+    fastest = max(_content_hz(front.source), _content_hz(rear.source))
+    return min(max(requested_hz, _GRID_POINTS_PER_PERIOD * fastest), MAX_CHECK_RATE_HZ)
+
+
 def _window(front: ActuatorSource, rear: ActuatorSource, options: ShapingOptions) -> tuple[float, float]:
     lo, hi = -math.inf, math.inf
     for act in (front, rear):
@@ -502,9 +520,10 @@ def shape_reference(
     opt = options or ShapingOptions()
     start, end = _window(front, rear, opt)
     duration = end - start
-    offsets = _mean_offsets(front, rear, start, duration, opt.check_rate_hz)
+    rate = _check_rate(front, rear, opt.check_rate_hz)
+    offsets = _mean_offsets(front, rear, start, duration, rate)
     unit = ShapedReference(front, rear, env, start, duration, offsets, 1.0, opt.fade_s)
-    peaks = _grid_peaks(unit, opt.check_rate_hz)
+    peaks = _grid_peaks(unit, rate)
 
     mid = env.mid_stroke_m
     q_hi, q_lo = float(peaks.q_hi.max()), float(peaks.q_lo.min())
@@ -552,7 +571,7 @@ def shape_reference(
 
     scale = float(scale)
     shaped = ShapedReference(front, rear, env, start, duration, offsets, scale, opt.fade_s)
-    usage = _usage(shaped, peaks, limited_by, opt.check_rate_hz)
+    usage = _usage(shaped, peaks, limited_by, rate)
     return ShapedReference(front, rear, env, start, duration, offsets, scale, opt.fade_s, usage)
 
 

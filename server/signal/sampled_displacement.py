@@ -51,6 +51,7 @@ class SampledDisplacement:
     x_m: NDArray[np.float64]
     bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ
     knots_per_band: float = DEFAULT_KNOTS_PER_BAND
+    knot_spacing_s: float = field(init=False, compare=False)  # uniform knot spacing actually used [s]
     _spline: BSpline = field(init=False, repr=False, compare=False)
     _derivatives: tuple[BSpline, ...] = field(init=False, repr=False, compare=False)
 
@@ -92,6 +93,7 @@ class SampledDisplacement:
         object.__setattr__(self, "t_s", t)
         object.__setattr__(self, "x_m", x)
         object.__setattr__(self, "_spline", spline)
+        object.__setattr__(self, "knot_spacing_s", float(h))
         object.__setattr__(self, "_derivatives", tuple(spline.derivative(n) for n in range(1, 5)))
 
     @property

@@ -451,3 +451,15 @@ def test_stroke_usage_with_an_off_centre_mid_stroke():
     )
     assert fitted.usage.excursion_pct == pytest.approx(100.0, abs=1e-6)
     assert min(fitted.usage.x_min_m) == pytest.approx(env.x_min_m, abs=1e-9)
+
+
+def test_check_grid_follows_fast_content():
+    # 120 Hz content: the 2 kHz default grid is raised to 40 points per period (4.8 kHz)
+    hs = series([1.0, 120.0], [0.004, 2e-6], [0.0, 0.4])
+    ref = shape_reference(*delayed_pair(hs, 0.0, (0.0, 4.0)), options=ALL_SCALING)
+    assert ref.usage.check_rate_hz == pytest.approx(4800.0)
+    ev = ref.evaluate(np.linspace(0.0, ref.duration_s, 400_001))
+    assert np.abs(ev[2]).max() <= ref.envelope.max_acceleration_m_s2
+    assert np.abs(ev[1]).max() <= ref.envelope.max_velocity_m_s
+    slow = shape_reference(*delayed_pair(series([1.0], [0.004]), 0.0, (0.0, 4.0)))
+    assert slow.usage.check_rate_hz == 2000.0
