@@ -61,10 +61,9 @@ def _models(quick: bool) -> list[tuple[str, Any, tuple[float, float]]]:
     win = preprocess(samples, fs, start_s=100.0, end_s=110.0)
     series = fit_estimated(win.time_s, win.samples, 72, band_hz=(0.5, 25.0)).series
     out: list[tuple[str, Any, tuple[float, float]]] = [("harmonic 10 s", series, (100.0, 110.0))]
-    span = 60.0 if quick else 300.0
-    full = preprocess(samples, fs, end_s=span)
+    full = preprocess(samples, fs, end_s=60.0 if quick else None)  # None: the whole record
     seg = fit_segmented(full.time_s, full.samples, k=72, band_hz=(0.5, 25.0)).model
-    out.append((f"segmented {span:.0f} s", seg, seg.span_s))
+    out.append((f"segmented {full.duration_s:.0f} s", seg, seg.span_s))
     return out
 
 
