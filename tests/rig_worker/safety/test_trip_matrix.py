@@ -90,10 +90,33 @@ def _lim(**kw: float) -> np.ndarray:
     return supervisor_limits(RIG, {"fade_s": FADE_S, **kw})
 
 
-def _first(mask: np.ndarray) -> int:
-    hits = np.flatnonzero(mask)
-    assert hits.size, "the baseline never meets the condition: the case would not test anything"
-    return int(hits[0])
+def _first_tick(series: np.ndarray, lim: float, run_ticks: int = 1, inclusive: bool = False) -> int | None:
+    """First tick at which `series` has been beyond `lim` for `run_ticks` ticks in a row (None: never)."""
+    over = series >= lim if inclusive else series > lim
+    run = 0
+    for k, v in enumerate(over):
+        run = run + 1 if v else 0
+        if run == run_ticks:
+            return k
+    return None
+
+
+def _pick_threshold(
+    target: np.ndarray, other: np.ndarray, run_ticks: int = 1, inclusive: bool = False
+) -> tuple[float, int]:
+    """The largest threshold the target actuator crosses strictly before the other one does, and that tick.
+
+    Both series come from the untripped baseline; with the same seed the tightened run is
+    bit-identical to it until the trip, so the trip must happen exactly there, on the target.
+    """
+    values = np.unique(target)[::-1]
+    for hi, lo in zip(values[:-1], values[1:], strict=True):
+        lim = 0.5 * (hi + lo)
+        k_target = _first_tick(target, lim, run_ticks, inclusive)
+        k_other = _first_tick(other, lim, run_ticks, inclusive)
+        if k_target is not None and (k_other is None or k_target < k_other):
+            return float(lim), k_target
+    raise AssertionError("no threshold trips the target actuator first: the case would not test anything")
 
 
 def _motion(detector: str) -> tuple[tuple[str, float], ...]:
@@ -101,38 +124,32 @@ def _motion(detector: str) -> tuple[tuple[str, float], ...]:
 
 
 def _tightened(actuator: int, detector: str) -> tuple[np.ndarray, int]:
-    """Limits between what the still and the moving actuator reach in the baseline, and the oracle tick."""
+    """A limit the moving actuator crosses first in the baseline, and the oracle tick of the trip."""
     b = _baseline(actuator, _motion(detector))
     other = 1 - actuator
     if detector == "following_error":
         e = np.abs(b.ref_x_m - b.x_m)
-        lim = 0.5 * (e[:, other].max() + e[:, actuator].max())
-        assert e[:, actuator].max() > e[:, other].max()  # same seed: runs are bit-identical until a trip
-        return _lim(following_error_m=lim), _first(e[:, actuator] > lim)
+        lim, tick = _pick_threshold(e[:, actuator], e[:, other])
+        return _lim(following_error_m=lim), tick
     if detector == "pressure_limit":
         p = np.maximum(b.p_a_pa, b.p_b_pa)
-        lim = 0.5 * (p[:, other].max() + p[:, actuator].max())
-        assert p[:, actuator].max() > p[:, other].max()
-        return _lim(pressure_max_pa=lim), _first(p[:, actuator] > lim)
-    if detector == "command_saturation":
+        lim, tick = _pick_threshold(p[:, actuator], p[:, other])
+        return _lim(pressure_max_pa=lim), tick
+    if detector == "command_saturation":  # saturated 5 ticks in a row = saturation_max_s of 4 ms
         u = np.abs(b.u_v)
-        lim = 0.5 * (u[:, other].max() + u[:, actuator].max())
-        assert u[:, actuator].max() > u[:, other].max()
-        sat = u[:, actuator] >= lim
-        # oracle: first tick where saturation has lasted saturation_max_s (5 ticks = 4 ms after its start)
-        run = 0
-        for k, v in enumerate(sat):
-            run = run + 1 if v else 0
-            if run == 5:
-                return _lim(u_sat_v=lim, saturation_max_s=0.004), k
-        raise AssertionError("baseline never saturates 5 ticks in a row")
+        lim, tick = _pick_threshold(u[:, actuator], u[:, other], run_ticks=5, inclusive=True)
+        return _lim(u_sat_v=lim, saturation_max_s=0.004), tick
     if detector == "position_limit":
         x = b.x_m
         top = x[:, actuator].max()
         x_max = 0.5 * (x[:, other].max() + top)
         margin = 0.125 - x_max
         assert x[:, other].max() < x_max < top and x_max > MID + 0.5e-3
-        return _lim(stroke_margin_m=margin), _first((x[:, actuator] > x_max) | (x[:, actuator] < margin))
+        outside = (x[:, actuator] > x_max) | (x[:, actuator] < margin)  # the margin applies at both ends
+        assert not np.any((x[:, other] > x_max) | (x[:, other] < margin))
+        k = _first_tick(outside.astype(float), 0.5)
+        assert k is not None
+        return _lim(stroke_margin_m=margin), k
     raise AssertionError(detector)
 
 
