@@ -41,7 +41,7 @@ def test_background_reaper_interrupts_and_retries_sim_run(short_lease, client) -
     claim = lab.claim(worker)
     lab.start(run["id"], claim["lease_token"])
     deadline = time.monotonic() + 5.0
-    while lab.get_run(run["id"])["state"] == "running" and time.monotonic() < deadline:
+    while lab.get_run(run["id"])["state"] in ("claimed", "running") and time.monotonic() < deadline:
         time.sleep(0.05)  # the worker died: no heartbeats
     got = lab.get_run(run["id"])
     assert got["state"] == "interrupted" and got["terminal_reason"] == "lease expired (worker lost)"
