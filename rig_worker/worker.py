@@ -346,7 +346,7 @@ class Worker:
                 )
             if heartbeat.lease_lost.is_set():
                 return RunOutcome(run_id, "lease_lost", heartbeat.lease_lost_reason, False)
-            status, reason = _verdict(session)
+            status, reason = _verdict(session, self.stop_reason)
             events = trip_records(session.state, session.limits)
             if int(session.state[rt.S_TRIP_CODE]) not in _NOT_RIG_FAULTS and events:
                 self._latched = (session.state.copy(), session.limits.copy(), run_id)
@@ -528,7 +528,7 @@ class Worker:
         return RunOutcome(run_id, status, reason, True)
 
 
-def _verdict(session: RigSession) -> tuple[str, str]:
+def _verdict(session: RigSession, stop_reason: str = "") -> tuple[str, str]:
     """(status, reason) from how the loop ended."""
     record = trip_record(session.state, session.limits)
     if record is None:
@@ -540,7 +540,8 @@ def _verdict(session: RigSession) -> tuple[str, str]:
     if code == rt.TRIP_OPERATOR_ABORT:
         return "aborted", f"operator abort: faded out to hold at t = {record['t_s']:.3f} s"
     if code == rt.TRIP_STOP_SIGNAL:
-        return "aborted", f"worker stopped (SIGTERM): faded out to hold at t = {record['t_s']:.3f} s"
+        why = "SIGTERM" if stop_reason in ("", "signal SIGTERM") else stop_reason
+        return "aborted", f"worker stopped ({why}): faded out to hold at t = {record['t_s']:.3f} s"
     return "failed", f"safety trip: {record['message']}"
 
 

@@ -332,3 +332,33 @@ def test_a_latched_trip_blocks_the_next_run_until_its_cause_is_gone(sqlite_clien
     client.patch(f"/api/rigs/{rig['id']}", json={"imperfections": {}})
     third = one_run()
     assert third["state"] == "completed"
+
+
+def test_a_failed_side_task_stops_the_worker_after_fading_out(sqlite_client) -> None:
+    from rig_worker.live_view import LiveView
+
+    client = sqlite_client
+    rig, ref = _setup(client, "side", duration_s=3.0)
+    runs = [
+        client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]}).json()
+        for _ in range(2)
+    ]
+    view = LiveView.start(host="127.0.0.1", port=_free_port())
+
+    def broken_render(_snapshot) -> None:
+        raise RuntimeError("renderer crashed")
+
+    view._render = broken_render  # the live view's own thread fails on the first snapshot
+    try:
+        wc = WorkerClient("http://testserver", http=client, backoff=Backoff(0.01, 2.0, 0.05))
+        worker = Worker(
+            WorkerConfig(rig_name="side", rig_kind="sim", real_time=True), SimRigBackend(), wc, view
+        )
+        assert worker.run() == 1  # stopped, not serving on with a dead side task
+    finally:
+        view.stop()
+    first = client.get(f"/api/runs/{runs[0]['id']}").json()
+    assert first["state"] == "aborted"
+    assert "live view failed: RuntimeError: renderer crashed" in first["terminal_reason"]
+    assert "faded out" in first["terminal_reason"]
+    assert client.get(f"/api/runs/{runs[1]['id']}").json()["state"] == "queued"  # never claimed
