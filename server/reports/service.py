@@ -41,9 +41,10 @@ def run_report(session: Session, run_id: int) -> dict[str, Any]:
     """The stored report with the run's state, timestamps and traceability."""
     run = get_run(session, run_id)
     result = _result(session, run)
+    read = run_read(run, result=True)
     return {
-        "run": run_read(run, result=True).model_dump(mode="json"),
-        "traceability": run_read(run, result=True).traceability.model_dump(mode="json"),
+        "run": read.model_dump(mode="json"),
+        "traceability": read.traceability.model_dump(mode="json"),
         "uploaded_at": result.uploaded_at.isoformat(),
         "recording_bytes": result.recording_bytes,
         **result.report,
@@ -60,10 +61,10 @@ def campaign_report(session: Session, campaign_id: int) -> dict[str, Any]:
     read = campaign_read(session, campaign)
     runs = session.execute(select(Run).where(Run.campaign_id == campaign.id).order_by(Run.id)).scalars().all()
     results = {
-        r.run_id: r.summary
-        for r in session.execute(
-            select(RunResult).where(RunResult.run_id.in_([run.id for run in runs]))
-        ).scalars()
+        run_id: summary
+        for run_id, summary in session.execute(
+            select(RunResult.run_id, RunResult.summary).where(RunResult.run_id.in_([run.id for run in runs]))
+        ).all()
     }
     positions = {b.id: b.position for b in scheduler.blocks_of(session, campaign.id)}
     summaries = [

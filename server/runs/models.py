@@ -103,9 +103,9 @@ class RunResult(Base):
     lease_token: Mapped[str] = mapped_column(String(64))
     safety_events: Mapped[list[dict[str, Any]]] = mapped_column(JSON)
     live_metrics: Mapped[dict[str, Any]] = mapped_column(JSON)
-    recording_npz: Mapped[bytes] = mapped_column(LargeBinary)
+    recording_npz: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)  # loaded only for downloads
     recording_bytes: Mapped[int] = mapped_column(Integer)
     recording_sha256: Mapped[str] = mapped_column(String(64))
-    report: Mapped[dict[str, Any]] = mapped_column(JSON)
+    report: Mapped[dict[str, Any]] = mapped_column(JSON, deferred=True)
     summary: Mapped[dict[str, Any]] = mapped_column(JSON)  # Table 3 + final estimates, for campaign reports
     uploaded_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
