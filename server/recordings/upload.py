@@ -1,5 +1,5 @@
 """Streaming multipart upload: count bytes as they arrive (413 past the limit, with or without
-Content-Length), spool the file part to a temporary file and hash it, collect small form fields.
+Content-Length), write the file part to an anonymous temporary file and hash it, collect small form fields.
 
 The client's file name is kept only as text (its extension picks the reader); it never
 becomes a path.
@@ -19,7 +19,6 @@ from starlette.requests import ClientDisconnect, Request
 
 from server.errors import BadInput, PayloadTooLarge, UnsupportedMedia
 
-SPOOL_IN_MEMORY_BYTES = 4 * 1024 * 1024  # larger uploads go to a temporary file on disk
 MAX_FIELD_BYTES = 64 * 1024
 MAX_FIELDS = 50
 
@@ -98,8 +97,10 @@ class _Collector:
                 raise BadInput("send exactly one file")
             self._is_file = True
             self._filename = safe_filename(options[b"filename"].decode("utf-8", "replace"))
-            # closed in on_part_end -> UploadForm.close(), or in discard() on any failure
-            self._spool = tempfile.SpooledTemporaryFile(max_size=SPOOL_IN_MEMORY_BYTES)  # noqa: SIM115
+            # An anonymous temporary file (unlinked at creation: nothing named on disk can be left
+            # behind). A real file, not SpooledTemporaryFile: asammdf and numpy take it directly.
+            # Closed by UploadForm.close(), or in discard() on any failure.
+            self._spool = tempfile.TemporaryFile()  # noqa: SIM115
             self._hash = hashlib.sha256()
             self._size = 0
         elif len(self.fields) >= MAX_FIELDS:

@@ -22,6 +22,9 @@ from server.recordings.units import split_header
 RATE_NAMES = {"fs", "sample_rate", "sample_rate_hz", "samplerate", "sampling_rate", "sr", "rate_hz"}
 STEP_NAMES = {"dt", "delta_t", "ts", "sample_time"}
 _MAX_DEPTH = 3
+# Compressed v7 variables can expand enormously (a "zip bomb"): top-level variables are sized
+# from the file's own headers before anything is decompressed. [bytes]
+MAX_DECODED_BYTES = 4 * 2**30
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any], depth: int) -> None:
@@ -44,7 +47,16 @@ def _load(fh: IO[bytes]) -> dict[str, Any]:
             "MATLAB v7.3 (HDF5) files are not supported; save with -v7 (save(file, vars{:}, '-v7'))"
         )
     try:
+        declared = sum(int(np.prod(shape, dtype=np.float64)) for _, shape, _ in scipy.io.whosmat(fh))
+        fh.seek(0)
+        if declared * 8 > MAX_DECODED_BYTES:
+            raise BadInput(
+                f"MATLAB file declares {declared} values ({declared * 8 / 2**30:.1f} GiB as float64); "
+                f"at most {MAX_DECODED_BYTES / 2**30:.0f} GiB are accepted"
+            )
         return scipy.io.loadmat(fh, simplify_cells=True)
+    except BadInput:
+        raise
     except NotImplementedError as exc:
         raise BadInput(f"MATLAB file not supported: {exc}; save with -v7") from None
     except Exception as exc:  # scipy raises ValueError, TypeError, OSError... on corrupt files

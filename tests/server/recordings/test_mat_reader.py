@@ -69,3 +69,15 @@ def test_mat_errors() -> None:
         read_recording(io.BytesIO(b"MATLAB 5.0 MAT-file" + b"\x07" * 300), "r.mat")
     with pytest.raises(BadInput, match="non-monotonic"):
         read_recording(mat(t=np.array([0, 1, 0.5, 2.0]), a=np.arange(4.0)), "r.mat")
+
+
+def test_decompression_bomb_is_refused_before_loading(monkeypatch: pytest.MonkeyPatch) -> None:
+    from server.recordings.readers import mat_reader
+
+    buf = io.BytesIO()
+    scipy.io.savemat(buf, {"a": np.zeros(200_000), "fs": 100.0}, do_compression=True)
+    assert len(buf.getvalue()) < 10_000  # zeros compress to almost nothing
+    monkeypatch.setattr(mat_reader, "MAX_DECODED_BYTES", 1_000_000)
+    buf.seek(0)
+    with pytest.raises(BadInput, match="declares 200001 values"):
+        read_recording(buf, "bomb.mat")
