@@ -84,14 +84,14 @@ def _create_fields(fields: dict[str, str]) -> RecordingCreate:
         if raw.startswith("["):
             try:
                 data["tags"] = json.loads(raw)
-            except json.JSONDecodeError:
+            except (json.JSONDecodeError, RecursionError):
                 raise BadInput("tags: not a JSON list") from None
         else:
-            data["tags"] = [t for t in raw.split(",")]
+            data["tags"] = raw.split(",")
     if "sensor_locations" in data:
         try:
             data["sensor_locations"] = json.loads(data["sensor_locations"])
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             raise BadInput("sensor_locations: not a JSON object") from None
     try:
         return RecordingCreate.model_validate(data)

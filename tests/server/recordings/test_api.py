@@ -476,3 +476,15 @@ def test_sqlite_write_lock_is_free_while_the_upload_is_parsed(
         assert first.status_code == 201
         assert upload(c, csv_bytes(seed=1)).status_code == 409  # the pre-check still answers early
     assert seen == ["free"]
+
+
+def test_hostile_form_fields(client) -> None:  # type: ignore[no-untyped-def]
+    deep = "[" * 30_000 + "]" * 30_000
+    assert upload(client, csv_bytes(), "a.csv", tags=deep).status_code == 422
+    assert upload(client, csv_bytes(), "a.csv", sensor_locations="{" * 30_000).status_code == 422
+    assert upload(client, csv_bytes(), "a.csv", sensor_locations="[1, 2]").status_code == 422
+    assert upload(client, csv_bytes(), "a.csv", tags="[1, 2]").status_code == 422
+    assert (
+        upload(client, csv_bytes(), "a.csv", notes="x" * 70_000).status_code == 422
+    )  # over 64 KiB per field
+    assert counts(client)[0] == 0
