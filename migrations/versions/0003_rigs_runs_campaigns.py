@@ -125,6 +125,7 @@ def upgrade() -> None:
         sa.Column("progress", sa.JSON(), nullable=True),
         sa.Column("reference_duration_s", sa.Float(), nullable=False),
         sa.Column("fit_id", sa.Integer(), nullable=True),
+        sa.Column("rear_fit_id", sa.Integer(), nullable=True),
         sa.Column("recording_id", sa.Integer(), nullable=True),
         sa.Column("server_version", sa.String(100), nullable=False),
         sa.Column("worker_software_version", sa.String(100), nullable=True),

@@ -86,7 +86,8 @@ class Run(Base):
 
     # traceability, frozen at creation / claim
     reference_duration_s: Mapped[float] = mapped_column(Float)
-    fit_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    fit_id: Mapped[int | None] = mapped_column(Integer, nullable=True)  # front fit
+    rear_fit_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     recording_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     server_version: Mapped[str] = mapped_column(String(100))
     worker_software_version: Mapped[str | None] = mapped_column(String(100), nullable=True)

@@ -20,7 +20,8 @@ class ReferenceInfo:
     duration_s: float  # fade-in start to fade-out end [s]
     peaks: ReferencePeaks  # from the usage record H3 computed on a dense grid when shaping
     fit_id: int | None  # the front fit (None for uploaded displacement tables)
-    recording_id: int | None  # the recording that fit came from
+    rear_fit_id: int | None  # the rear fit when it differs from the front's (None for a delayed front)
+    recording_id: int | None  # the recording the (front) fit came from
 
 
 def load_reference(session: Session, reference_id: int) -> ReferenceInfo:
@@ -39,5 +40,6 @@ def load_reference(session: Session, reference_id: int) -> ReferenceInfo:
         duration_s=float(ref.duration_s),
         peaks=ReferencePeaks.from_usage(ref.usage or {}),
         fit_id=fit_id,
+        rear_fit_id=ref.rear_fit_id if ref.rear_fit_id != fit_id else None,
         recording_id=recording_id,
     )

@@ -75,7 +75,8 @@ class RunTimestamps(BaseModel):
 
 class RunTraceability(BaseModel):
     reference_id: int
-    fit_id: int | None
+    fit_id: int | None = Field(description="the front actuator's fit")
+    rear_fit_id: int | None = Field(description="the rear actuator's fit, when not the front's delayed")
     recording_id: int | None
     controller_kind: ControllerKind
     gains: dict[str, float]

@@ -74,6 +74,7 @@ def new_run(
         abort_requested=False,
         reference_duration_s=reference.duration_s,
         fit_id=reference.fit_id,
+        rear_fit_id=reference.rear_fit_id,
         recording_id=reference.recording_id,
         server_version=__version__,
     )
@@ -142,6 +143,7 @@ def to_read(run: Run, *, result: bool) -> RunRead:
         traceability=RunTraceability(
             reference_id=run.reference_id,
             fit_id=run.fit_id,
+            rear_fit_id=run.rear_fit_id,
             recording_id=run.recording_id,
             controller_kind=controller.kind,
             gains=controller.gains,
@@ -230,6 +232,7 @@ def retry_of(session: Session, run: Run, now: datetime) -> Run | None:
         abort_requested=False,
         reference_duration_s=run.reference_duration_s,
         fit_id=run.fit_id,
+        rear_fit_id=run.rear_fit_id,
         recording_id=run.recording_id,
         server_version=__version__,
     )

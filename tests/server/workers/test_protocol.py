@@ -179,7 +179,9 @@ def test_non_finite_live_metrics_are_stored_as_null(client) -> None:
     claim = lab.claim(lab.register())
     token = claim["lease_token"]
     lab.start(run["id"], token)
-    body = json.dumps({"lease_token": token, "progress": {"fraction": 0.5, "metrics": {"rmse_m": math.nan, "n": 3}}})
+    body = json.dumps(
+        {"lease_token": token, "progress": {"fraction": 0.5, "metrics": {"rmse_m": math.nan, "n": 3}}}
+    )
     r = client.post(
         f"/api/runs/{run['id']}/heartbeat", content=body, headers={"content-type": "application/json"}
     )

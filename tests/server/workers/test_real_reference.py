@@ -55,3 +55,36 @@ def test_reference_for_a_long_stroke_is_refused_on_a_short_rig(client) -> None:
     r = client.post("/api/runs", json={"rig_id": short_rig["id"], "reference_id": ref["id"]})
     assert r.status_code == 422
     assert "stroke with margin" in r.json()["detail"] and "front" in r.json()["detail"]
+
+
+def test_traceability_from_recording_to_run(client) -> None:
+    """recording -> two fits -> reference -> run: the run names all of them."""
+    from tests.server.fits.recording_helpers import create_fit, upload_recording
+
+    lab = Lab(client)
+    rig = lab.rig()
+    recording = upload_recording(client)
+    front = create_fit(client, recording, channel="az_front")
+    rear = create_fit(client, recording, channel="az_rear")
+    r = client.post(
+        "/api/references",
+        json={
+            "front_fit_id": front["id"],
+            "rear_fit_id": rear["id"],
+            "rig_id": rig["id"],
+            "scale_to_fit": True,
+        },
+    )
+    assert r.status_code == 201, r.text
+    ref = r.json()
+    run = lab.run(rig["id"], ref["id"], controller={"kind": "adaptive", "gains": {"k1": 40.0}})
+    trace = run["traceability"]
+    assert (trace["recording_id"], trace["fit_id"], trace["rear_fit_id"]) == (
+        recording,
+        front["id"],
+        rear["id"],
+    )
+    assert trace["reference_id"] == ref["id"] and trace["gains"] == {"k1": 40.0}
+    assert run["reference_duration_s"] == ref["duration_s"]
+    # the reference cannot be deleted while a run uses it
+    assert client.delete(f"/api/references/{ref['id']}").status_code == 409
