@@ -410,11 +410,19 @@ def test_client_disconnect_mid_stream_leaves_nothing(client) -> None:  # type: i
         with contextlib.suppress(ConnectionResetError):
             await client.app(scope, receive, send)
 
+    import os
+
+    counts(client)  # open the pooled DB connection now, so it is not counted as a leak
+    fds_before = {f: os.path.realpath(f"/proc/self/fd/{f}") for f in os.listdir("/proc/self/fd")}
     anyio.run(run, True)
     starts = [m for m in sent if m["type"] == "http.response.start"]
     assert all(m["status"] < 500 for m in starts)
     anyio.run(run, False)
     assert counts(client) == (0, 0, 0)
+    # the half-received upload's temporary file was closed (it never had a name on disk)
+    fds_after = {f: os.path.realpath(f"/proc/self/fd/{f}") for f in os.listdir("/proc/self/fd")}
+    new = {f: p for f, p in fds_after.items() if fds_before.get(f) != p}
+    assert not [p for p in new.values() if "tmp" in p or "(deleted)" in p], new
 
 
 def test_text_that_cannot_be_stored_is_4xx_on_both_backends(client) -> None:  # type: ignore[no-untyped-def]
