@@ -203,8 +203,19 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
     """
     from server.reports.service import compute_run_report  # reports read runs
 
-    now = utcnow()
+    # All the number crunching before the first statement: on SQLite the transaction holds the
+    # database write lock from its first statement, and heartbeats and claims must not wait.
+    if len(upload.recording) > get_settings().max_upload_bytes:
+        raise PayloadTooLarge(f"recording of {len(upload.recording)} bytes exceeds the upload limit")
     digest = hashlib.sha256(upload.recording).hexdigest()
+    try:
+        recording = RunRecording.from_npz_bytes(upload.recording)
+    except ValueError as exc:
+        raise BadInput(f"recording: {exc}") from None
+    report, summary = compute_run_report(recording, upload.meta)
+    stored = upload.recording if _is_deflated_zip(upload.recording) else recording.to_npz_bytes()
+
+    now = utcnow()
     run = get_run(session, run_id, for_update=True)  # serialises concurrent uploads of one run
     existing = session.get(RunResult, run_id)
     if existing is not None:
@@ -217,14 +228,6 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
     check_lease(run, upload.meta.lease_token, now)
     if upload.meta.status == "completed" and run.state != "running":
         raise Conflict(f"run {run_id} is {run.state}: a run that never started cannot be completed")
-    if len(upload.recording) > get_settings().max_upload_bytes:
-        raise PayloadTooLarge(f"recording of {len(upload.recording)} bytes exceeds the upload limit")
-    try:
-        recording = RunRecording.from_npz_bytes(upload.recording)
-    except ValueError as exc:
-        raise BadInput(f"recording: {exc}") from None
-    report, summary = compute_run_report(recording, upload.meta)
-    stored = upload.recording if _is_deflated_zip(upload.recording) else recording.to_npz_bytes()
     session.add(
         RunResult(
             run_id=run.id,
