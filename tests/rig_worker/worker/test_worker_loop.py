@@ -303,7 +303,10 @@ def test_worker_publishes_to_the_live_view_while_a_run_executes(sqlite_client) -
         assert worker.outcomes[0].status == "completed"
         assert view.frames_rendered >= 3  # 1.5 s at <= 10 Hz, newest snapshot only
         assert view.failure() is None
-        assert "run" in view.handles.status.content and "100.0 %" in view.handles.status.content
+        deadline = time.monotonic() + 5  # the newest snapshot (the end of the run) is rendered soon after
+        while "100.0 %" not in view.handles.status.content and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert "**run " in view.handles.status.content and "100.0 %" in view.handles.status.content
     finally:
         view.stop()
 
