@@ -496,3 +496,33 @@ def test_hostile_form_fields(client) -> None:  # type: ignore[no-untyped-def]
         upload(client, csv_bytes(), "a.csv", notes="x" * 70_000).status_code == 422
     )  # over 64 KiB per field
     assert counts(client)[0] == 0
+
+
+def test_multi_chunk_storage_and_windows_across_chunk_boundaries(
+    client, monkeypatch: pytest.MonkeyPatch, shared_data: Path
+) -> None:  # type: ignore[no-untyped-def]
+    from server.recordings import codec
+
+    monkeypatch.setattr(codec, "CHUNK_SAMPLES", 1000)  # 77 chunks per channel instead of one
+    rid = upload(client, (shared_data / BELGIAN).read_bytes(), "b.rsp").json()["id"]
+    ref = read_recording(shared_data / BELGIAN, "b.rsp").channels[3]
+    x32 = ref.samples.astype(np.float32).astype(float)
+    from server.db import new_session
+    from server.recordings.models import ChannelData
+    from server.recordings.service import load_channel
+
+    with new_session() as s:
+        assert s.scalar(select(func.count()).select_from(ChannelData)) == 6 * 77
+        np.testing.assert_array_equal(load_channel(s, rid, ref.name).samples, x32)
+    url = f"/api/recordings/{rid}/channels/{ref.name}/samples"
+    win = client.get(
+        url, params={"start": 3.9, "end": 11.8, "max_points": 100000}
+    ).json()  # samples 999..3020
+    i0, i1 = int(np.ceil(3.9 * 256)), int(np.floor(11.8 * 256))
+    np.testing.assert_array_equal(win["value"], x32[i0 : i1 + 1])
+    np.testing.assert_allclose(win["t"], np.arange(i0, i1 + 1) / 256.0)
+    irregular = upload(client, csv_bytes(n=2500, irregular=True), "irr.csv").json()["id"]
+    full = client.get(
+        f"/api/recordings/{irregular}/channels/az_rear/samples", params={"max_points": 100000}
+    ).json()
+    assert full["n_samples"] == 2500 and np.all(np.diff(full["t"]) > 0)
