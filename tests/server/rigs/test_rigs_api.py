@@ -27,31 +27,32 @@ def test_defaults_are_the_papers_rig(client) -> None:
     assert rig["utilisation"]["busy"] is False and rig["utilisation"]["current_run_id"] is None
 
 
-@pytest.mark.parametrize(
-    ("body", "needle"),
-    [
-        ({"kind": "udp"}, "link_address"),
-        ({"kind": "udp", "link_address": "rig.local"}, "host:port"),
-        ({"kind": "udp", "link_address": "rig.local:70000"}, "host:port"),
-        ({"kind": "sim", "link_address": "10.0.0.2:5000"}, "udp rigs only"),
-        (
-            {"kind": "udp", "link_address": "10.0.0.2:5000", "plant": {"supply_pressure_pa": 2e7}},
-            "sim rigs only",
-        ),
-        ({"geometry": {"rod_diameter_m": 0.09}}, "rod_diameter_m"),
-        ({"geometry": {"mid_stroke_m": 0.002}}, "mid_stroke_m"),
-        ({"limits": {"max_velocity_m_s": -1}}, "max_velocity_m_s"),
-        ({"geometry": {"stroke_mm": 125}}, "stroke_mm"),
-        ({"kind": "hydraulic"}, "kind"),
-        ({"limits": {"max_velocity_m_s": float("inf")}}, "max_velocity_m_s"),
-        ({"plant": {"bulk_modulus_pa": float("nan")}}, "finite"),
-    ],
-)
-def test_bad_rigs_are_refused_with_the_reason(client, body, needle) -> None:
-    text = json.dumps({"name": "bad", **body})  # allows NaN / Infinity, as a sloppy client might send
-    r = client.post("/api/rigs", content=text, headers={"content-type": "application/json"})
-    assert r.status_code == 422
-    assert needle in r.text
+BAD_RIGS = [
+    ({"kind": "udp"}, "link_address"),
+    ({"kind": "udp", "link_address": "rig.local"}, "host:port"),
+    ({"kind": "udp", "link_address": "rig.local:70000"}, "host:port"),
+    ({"kind": "sim", "link_address": "10.0.0.2:5000"}, "udp rigs only"),
+    (
+        {"kind": "udp", "link_address": "10.0.0.2:5000", "plant": {"supply_pressure_pa": 2e7}},
+        "sim rigs only",
+    ),
+    ({"geometry": {"rod_diameter_m": 0.09}}, "rod_diameter_m"),
+    ({"geometry": {"mid_stroke_m": 0.002}}, "mid_stroke_m"),
+    ({"limits": {"max_velocity_m_s": -1}}, "max_velocity_m_s"),
+    ({"geometry": {"stroke_mm": 125}}, "stroke_mm"),
+    ({"kind": "hydraulic"}, "kind"),
+    ({"limits": {"max_velocity_m_s": float("inf")}}, "max_velocity_m_s"),
+    ({"plant": {"bulk_modulus_pa": float("nan")}}, "finite"),
+]
+
+
+def test_bad_rigs_are_refused_with_the_reason(client) -> None:
+    for body, needle in BAD_RIGS:
+        text = json.dumps({"name": "bad", **body})  # allows NaN / Infinity, as a sloppy client might send
+        r = client.post("/api/rigs", content=text, headers={"content-type": "application/json"})
+        assert r.status_code == 422, body
+        assert needle in r.text, body
+    assert client.get("/api/rigs").json()["total"] == 0
 
 
 def test_name_unique_update_and_list(client) -> None:
