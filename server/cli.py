@@ -7,8 +7,8 @@ with a one-line reason on stderr and a non-zero exit code, never a traceback.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import importlib
+import importlib.util
 import sys
 
 from server.errors import DomainError

@@ -40,12 +40,6 @@ def run(args: argparse.Namespace) -> int:
     from server.serve_cli import prepare_database
 
     prepare_database()
-    try:
-        from server.demo_data import seed_demo_data
-    except ModuleNotFoundError:
-        pass
-    else:
-        seed_demo_data()
 
     config = uvicorn.Config(create_app(), host=args.host, port=args.port, log_level="info")
     server = uvicorn.Server(config)

@@ -15,11 +15,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def prepare_database() -> None:
+    """Migrate to the newest schema, then load the demo data into an empty database (if enabled)."""
     settings = get_settings()
     settings.data_dir.mkdir(parents=True, exist_ok=True)
+    from server.demo_data import seed_demo_data
     from server.migrate import upgrade
 
     upgrade(settings.resolved_database_url)
+    seed_demo_data()
 
 
 def run(args: argparse.Namespace) -> int:
