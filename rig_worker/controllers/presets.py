@@ -23,7 +23,7 @@ from __future__ import annotations
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
 TUNING_BUDGET = 600  # closed-loop evaluations per controller, each over 2 references x 2 rigs
-TUNED_ON = "benchmarks/tune_controllers.py --budget 600 (see docs/simulation.md for the objective values)"
+TUNED_ON = "benchmarks/tune_controllers.py --budget 600, mass_factor in [0.3, 4] (objectives in docs/simulation.md)"
 
 PID = ControllerSpec(
     name="pid",
@@ -40,12 +40,12 @@ BACKSTEPPING = ControllerSpec(
     name="backstepping",
     kind="backstepping",
     backstepping=BacksteppingGains(
-        k1_per_s=811.0,
-        k2_per_s=602.0,
-        k3_per_s=1490.0,
-        observer_hz=10.6,
-        mass_factor=1.48,
-        valve_tau_s=1.16e-3,
+        k1_per_s=689.0,
+        k2_per_s=878.0,
+        k3_per_s=743.0,
+        observer_hz=18.5,
+        mass_factor=2.13,
+        valve_tau_s=1.10e-3,
         **_PAPER_STRUCTURE,
     ),
 )
@@ -54,13 +54,13 @@ ADAPTIVE = ControllerSpec(
     name="adaptive",
     kind="backstepping",
     backstepping=BacksteppingGains(
-        k1_per_s=961.0,
-        k2_per_s=1820.0,
-        k3_per_s=344.0,
-        observer_hz=141.0,
-        mass_factor=1.48,
-        valve_tau_s=2.29e-3,
-        gamma=(0.00633, 0.0, 0.000248),
+        k1_per_s=485.0,
+        k2_per_s=519.0,
+        k3_per_s=636.0,
+        observer_hz=111.0,
+        mass_factor=3.66,
+        valve_tau_s=1.89e-3,
+        gamma=(0.00871, 0.0, 0.386),
         **_PAPER_STRUCTURE,
     ),
 )
@@ -69,16 +69,16 @@ ADAPTIVE_EXTENDED = ControllerSpec(
     name="adaptive-extended",
     kind="backstepping",
     backstepping=BacksteppingGains(
-        k1_per_s=430.0,
-        k2_per_s=654.0,
-        k3_per_s=85.9,
-        gamma=(0.857, 0.0, 0.000494),
+        k1_per_s=485.0,
+        k2_per_s=221.0,
+        k3_per_s=404.0,
+        gamma=(1.31, 0.0, 0.00102),
         observer="eso",
-        observer_hz=115.0,
-        mass_factor=1.33,
+        observer_hz=101.0,
+        mass_factor=1.80,
         load_compensation=True,
-        valve_tau_s=5.25e-3,
-        command_filter_hz=104.0,
+        valve_tau_s=4.76e-3,
+        command_filter_hz=125.0,
         desired_compensation=True,
     ),
 )
