@@ -40,6 +40,9 @@ def run(args: argparse.Namespace) -> int:
     from server.serve_cli import prepare_database
 
     prepare_database()
+    from server.demo_pipeline import seed_demo_pipeline
+
+    seed_demo_pipeline()
 
     config = uvicorn.Config(create_app(), host=args.host, port=args.port, log_level="info")
     server = uvicorn.Server(config)

@@ -128,7 +128,8 @@ async function showReferences() {
   const list = await api("/references?limit=200");
   view.replaceChildren(el("h2", {}, "References"), table(list.items, [
     ["id", r => r.id], ["name", r => r.name], ["duration [s]", r => r.duration_s],
-    ["usage", r => JSON.stringify(r.usage ?? r.summary ?? {})]]));
+    ["scale [-]", r => r.usage?.scale], ["limited by", r => r.usage?.scale_limited_by ?? ""],
+    ["rear delay [s]", r => r.rear_delay_s]]));
 }
 
 async function showRigs() {
@@ -165,8 +166,23 @@ async function showRun(id) {
       ["relative RMSE [-]", ([, a]) => a.relative_rmse]]),
     el("p", {}, el("a", {href: `api/runs/${id}/channels?format=csv`}, "channels CSV"), " · ",
       el("a", {href: `api/runs/${id}/channels?format=rpc3`}, "channels RPC III")),
-    el("h3", {}, "Safety events"), el("pre", {}, JSON.stringify(rep.safety_events ?? [], null, 2)),
-    el("h3", {}, "Report (JSON)"), el("pre", {}, JSON.stringify(rep, null, 1).slice(0, 20000)));
+    el("h3", {}, "Safety events"), el("pre", {}, JSON.stringify(rep.safety_events ?? [], null, 2)));
+    for (const [name, a] of Object.entries(acts)) {
+      const sp = a.spectra, fr = a.frequency_response;
+      if (sp) parts.push(el("h4", {}, `${name}: reference vs measured PSD`), linePlot(
+        [{x: sp.frequency_hz, y: sp.reference_psd_m2_hz, label: "reference"}, {x: sp.frequency_hz, y: sp.measured_psd_m2_hz, label: "measured"}],
+        {xLabel: "f [Hz]", yLabel: "PSD [m²/Hz]", logY: true, height: 200}));
+      if (fr) parts.push(el("h4", {}, `${name}: tracking amplitude ratio and phase`),
+        linePlot([{x: fr.frequency_hz, y: fr.amplitude_ratio, label: "amplitude ratio [-]"}], {xLabel: "f [Hz]", yLabel: "|X/Xr| [-]", height: 160}),
+        linePlot([{x: fr.frequency_hz, y: fr.phase_deg, label: "phase [deg]"}], {xLabel: "f [Hz]", yLabel: "phase [deg]", height: 160}));
+    }
+    const pe = rep.parameter_estimates;
+    if (pe && pe.names && pe.names.length) {
+      for (const name of Object.keys(pe.estimates || {})) parts.push(el("h4", {}, `${name}: parameter estimates (estimate / nominal)`),
+        linePlot(pe.names.map(n => ({x: pe.t_s, y: pe.estimates[name][n], label: n})), {xLabel: "t [s]", yLabel: "θ [-]", height: 180}));
+    }
+    parts.push(
+    el("h3", {}, "Report (JSON)"), el("a", {href: `api/runs/${id}/report`}, "full report"));
   }
   view.replaceChildren(...parts);
 }
@@ -177,7 +193,7 @@ async function showCampaigns() {
   view.replaceChildren(el("h2", {}, "Campaigns"), table(list.items, [
     ["id", c => c.id], ["name", c => c.name], ["state", c => stateCell(c.state)],
     ["progress [%]", c => (c.progress ? Math.round(100 * (c.progress.fraction ?? 0)) : "")],
-    ["reason", c => c.paused_reason ?? c.state_reason ?? ""],
+    ["reason", c => c.pause_reason ?? ""],
     ["", c => el("span", {}, act(c, "pause"), act(c, "resume"), act(c, "cancel"),
       el("a", {href: `api/campaigns/${c.id}/report`}, " report"))]]));
 }
