@@ -10,6 +10,7 @@ import argparse
 import importlib
 import importlib.util
 import sys
+from typing import NoReturn
 
 from server.errors import DomainError
 
@@ -29,7 +30,7 @@ class CliError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, as argparse does, but without usage spam
+    def error(self, message: str) -> NoReturn:  # one line, exit 2, as argparse does, but without usage spam
         sys.stderr.write(f"roadlab: error: {message}\n")
         raise SystemExit(2)
 
