@@ -28,7 +28,7 @@ from server.rigs.service import create_rig
 log = logging.getLogger(__name__)
 
 DEMO_RIG = "sim-1"  # the rig `roadlab demo`'s worker serves
-FIT_WINDOW_S = (2.0, 22.0)  # 20 s of each ride, K = 72 (the paper's fit)
+FIT_WINDOW_S = (2.0, 22.0)  # 20 s of each ride: segmented, K = 72 per segment (one K = 72 fit cannot hold 20 s)
 TARGET_PEAK_M = 0.020  # 20 mm peak, scaled down further to the valve's velocity limit if needed
 
 
@@ -38,7 +38,7 @@ def _reference_for(session: Session, recording: Recording) -> int:
     rear = next((n for n in names if "rear" in n), None)
     fits = []
     for channel in (front, rear) if rear else (front,):
-        body = FitCreate(channel=channel, start_s=FIT_WINDOW_S[0], end_s=FIT_WINDOW_S[1], k=72)
+        body = FitCreate(channel=channel, start_s=FIT_WINDOW_S[0], end_s=FIT_WINDOW_S[1], k=72, segmented=True)
         fits.append(create_fit(session, recording.id, body))
     ref = create_from_fits(
         session,

@@ -108,9 +108,12 @@ async function showFits(recordingId) {
 
 async function showFit(id) {
   const fit = await api(`/fits/${id}?include=overlay`);
-  const parts = [el("h2", {}, `Fit #${id}`), el("pre", {}, JSON.stringify(
-    {r2: fit.r2 ?? fit.metrics?.r2, rmse: fit.rmse ?? fit.metrics?.rmse, mae: fit.mae ?? fit.metrics?.mae,
-      parameters: fit.parameters}, null, 2))];
+  const u = fit.unit;
+  const parts = [el("h2", {}, `Fit #${id}: ${fit.channel_name}`), el("p", {}, link("fits/" + fit.recording_id, "all fits of this recording")),
+    table([fit], [["R² [-]", f => f.r2], [`RMSE [${u}]`, f => f.rmse], [`MAE [${u}]`, f => f.mae],
+      ["K", f => f.k], ["method", f => f.method + (f.segmented ? ", segmented" : "")],
+      ["window [s]", f => `${fmt(f.start_s)} – ${fmt(f.end_s)}`], ["band [Hz]", f => (f.parameters.band_hz || []).join(" – ")],
+      ["rate [Hz]", f => f.sample_rate_hz], ["fit time [s]", f => f.seconds]])];
   const ov = fit.overlay;
   if (ov) parts.push(el("h3", {}, "Measured vs fitted"), linePlot(
     [{x: ov.t_s ?? ov.t, y: ov.measured, label: "measured"}, {x: ov.t_s ?? ov.t, y: ov.fitted, label: "fitted"}],
@@ -121,6 +124,9 @@ async function showFit(id) {
     {xLabel: "f [Hz]", yLabel: "amplitude [m/s²]", logY: true}));
   if (fit.r2_vs_k) parts.push(el("h3", {}, "R² vs number of frequencies"), linePlot(
     [{x: fit.r2_vs_k.map((_, i) => i + 1), y: fit.r2_vs_k, label: "R²"}], {xLabel: "K", yLabel: "R² [-]"}));
+  if (!fit.segmented && fit.frequencies_hz) parts.push(el("h3", {}, "Coefficients (Eq. 1: A cos + B sin)"), table(
+    fit.frequencies_hz.map((f, i) => ({f, a: fit.cos[i], b: fit.sin[i]})).sort((p, q) => p.f - q.f),
+    [["f [Hz]", r => r.f], [`A (cos) [${u}]`, r => r.a], [`B (sin) [${u}]`, r => r.b], [`amplitude [${u}]`, r => Math.hypot(r.a, r.b)]]));
   view.replaceChildren(...parts);
 }
 

@@ -12,7 +12,7 @@ function niceTicks(lo, hi, n) {
 
 // series: [{x: [...], y: [...], label, color}]; opts: {xLabel, yLabel, width, height, logY}
 function linePlot(series, opts) {
-  const w = opts.width || 900, h = opts.height || 260, m = {l: 70, r: 15, t: 20, b: 40};
+  const w = opts.width || 900, h = opts.height || 260, m = {l: 90, r: 15, t: 20, b: 40};
   const c = document.createElement("canvas");
   c.width = w; c.height = h;
   const g = c.getContext("2d");
@@ -33,10 +33,10 @@ function linePlot(series, opts) {
   for (const t of niceTicks(ylo, yhi, 5)) {
     const yy = h - m.b - (t - ylo) / (yhi - ylo) * (h - m.t - m.b);
     g.beginPath(); g.moveTo(m.l, yy); g.lineTo(w - m.r, yy); g.stroke();
-    g.fillText(opts.logY ? "1e" + t : String(t), 4, yy + 4);
+    g.fillText(opts.logY ? "1e" + t : String(t), 24, yy + 4);
   }
   g.fillText(opts.xLabel || "", w / 2 - 30, h - 6);
-  g.save(); g.translate(12, h / 2 + 30); g.rotate(-Math.PI / 2); g.fillText(opts.yLabel || "", 0, 0); g.restore();
+  g.save(); g.translate(14, h / 2 + 40); g.rotate(-Math.PI / 2); g.fillText(opts.yLabel || "", 0, 0); g.restore();
   const colors = ["#0b57d0", "#d2691e", "#1b7f3b", "#8e24aa", "#b3261e", "#00796b"];
   series.forEach((s, i) => {
     g.strokeStyle = s.color || colors[i % colors.length]; g.lineWidth = 1; g.beginPath();
