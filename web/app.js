@@ -178,9 +178,11 @@ async function showRun(id) {
       if (sp) parts.push(el("h4", {}, `${name}: reference vs measured PSD`), linePlot(
         [{x: sp.frequency_hz, y: sp.reference_psd_m2_hz, label: "reference"}, {x: sp.frequency_hz, y: sp.measured_psd_m2_hz, label: "measured"}],
         {xLabel: "f [Hz]", yLabel: "PSD [m²/Hz]", logY: true, height: 200}));
-      if (fr) parts.push(el("h4", {}, `${name}: tracking amplitude ratio and phase`),
-        linePlot([{x: fr.frequency_hz, y: fr.amplitude_ratio, label: "amplitude ratio [-]"}], {xLabel: "f [Hz]", yLabel: "|X/Xr| [-]", height: 160}),
-        linePlot([{x: fr.frequency_hz, y: fr.phase_deg, label: "phase [deg]"}], {xLabel: "f [Hz]", yLabel: "phase [deg]", height: 160}));
+      // Only where the reference excites the rig (coherence >= 0.8) is the ratio meaningful.
+      const ok = i => fr.coherence[i] >= 0.8;
+      if (fr) parts.push(el("h4", {}, `${name}: tracking amplitude ratio and phase (coherence ≥ 0.8)`),
+        linePlot([{x: fr.frequency_hz, y: fr.amplitude_ratio.map((v, i) => (ok(i) ? v : NaN)), label: "amplitude ratio [-]"}], {xLabel: "f [Hz]", yLabel: "|X/Xr| [-]", height: 160}),
+        linePlot([{x: fr.frequency_hz, y: fr.phase_deg.map((v, i) => (ok(i) ? v : NaN)), label: "phase [deg]"}], {xLabel: "f [Hz]", yLabel: "phase [deg]", height: 160}));
     }
     const pe = rep.parameter_estimates;
     if (pe && pe.names && pe.names.length) {

@@ -18,7 +18,7 @@ function linePlot(series, opts) {
   const g = c.getContext("2d");
   const tf = opts.logY ? (v => (v > 0 ? Math.log10(v) : NaN)) : (v => v);
   let xs = [], ys = [];
-  for (const s of series) { xs = xs.concat(s.x); ys = ys.concat(s.y.map(tf).filter(Number.isFinite)); }
+  for (const s of series) { xs = xs.concat(s.x.filter((_, i) => Number.isFinite(tf(s.y[i])))); ys = ys.concat(s.y.map(tf).filter(Number.isFinite)); }
   if (!xs.length || !ys.length) { g.fillText("no data", 20, 20); return c; }
   const xlo = Math.min(...xs), xhi = Math.max(...xs);
   let ylo = Math.min(...ys), yhi = Math.max(...ys);
