@@ -82,8 +82,14 @@ def _fit(pre: Preprocessed, body: FitCreate) -> HarmonicFit | SegmentedFit:
 def create_fit(session: Session, recording_id: int, body: FitCreate) -> Fit:
     """Fit a channel window and store it; 404 for an unknown recording/channel, 422 for bad parameters."""
     ch = _load(session, recording_id, body.channel)
-    pre = _preprocess(ch, body)
-    result = _fit(pre, body)
+    try:
+        pre = _preprocess(ch, body)
+        result = _fit(pre, body)
+    except np.linalg.LinAlgError as exc:  # e.g. a band edge too close to 0 Hz for the filter design
+        raise BadInput(
+            f"the fit cannot be computed with these parameters ({exc}): check band_hz against the "
+            f"record's {ch.rate_hz:g} Hz sample rate and the window length"
+        ) from None
     t, y = pre.time_s, pre.samples
     if isinstance(result, SegmentedFit):
         model: Any = result.model

@@ -86,6 +86,7 @@ def test_target_r2_picks_a_small_k(client):
         ({"method": "fft-bins", "target_r2": 0.9}, 422, "target_r2"),
         ({"start_s": 5.0, "end_s": 4.0}, 422, "after start_s"),
         ({"k": 0}, 422, "k"),
+        ({"band_hz": [1e-9, 1.0]}, 422, "band_hz"),  # a singular filter design, not a 500
     ],
 )
 def test_bad_parameters_give_clear_4xx(client, body, status, needle):
