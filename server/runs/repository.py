@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from datetime import datetime
+from functools import lru_cache
 
-from sqlalchemy import exists, func, or_, select, update
+from sqlalchemy import Integer, String, Update, bindparam, exists, func, or_, select, update
 from sqlalchemy.orm import Session, aliased
 
 from server.campaigns.models import Campaign
+from server.db import UTCDateTime
 from server.rigs.models import Rig
 from server.runs.models import ACTIVE_STATES, Run
 
@@ -43,13 +45,28 @@ def claim_next_run(
             session.execute(select(Rig.id).where(Rig.id == rig.id).with_for_update())
         if rig_has_active_run(session, rig.id):
             return None
+    params = {
+        "p_rig_id": rig.id,
+        "p_now": now,
+        "p_worker_id": worker_id,
+        "p_lease_token": lease_token,
+        "p_lease_expires_at": lease_expires_at,
+    }
+    return session.execute(_claim_statement(postgres), params).scalar_one_or_none()
 
+
+@lru_cache(maxsize=2)
+def _claim_statement(postgres: bool) -> Update:
+    """The claim UPDATE, built once per dialect (bound parameters p_rig_id, p_now, p_worker_id,
+    p_lease_token, p_lease_expires_at); building it per call cost more than running it."""
+    rig_id = bindparam("p_rig_id", type_=Integer())
+    now = bindparam("p_now", type_=UTCDateTime())
     other = aliased(Run)
     in_flight = (
         select(func.count())
         .select_from(other)
         .where(
-            other.rig_id == rig.id,
+            other.rig_id == rig_id,
             other.state.in_(ACTIVE_STATES),
             other.campaign_id.is_not_distinct_from(Run.campaign_id),
         )
@@ -60,7 +77,7 @@ def claim_next_run(
     candidate = (
         select(Run.id)
         .where(
-            Run.rig_id == rig.id,
+            Run.rig_id == rig_id,
             Run.state == "queued",
             or_(Run.not_before.is_(None), Run.not_before <= now),
             or_(Run.campaign_id.is_(None), campaign_active),
@@ -70,21 +87,20 @@ def claim_next_run(
     )
     if postgres:
         candidate = candidate.with_for_update(skip_locked=True, of=Run)
-    stmt = (
+    return (
         update(Run)
         .where(Run.id == candidate.scalar_subquery(), Run.state == "queued")
         .values(
             state="claimed",
             claimed_at=now,
-            worker_id=worker_id,
-            lease_token=lease_token,
-            lease_expires_at=lease_expires_at,
+            worker_id=bindparam("p_worker_id", type_=Integer()),
+            lease_token=bindparam("p_lease_token", type_=String()),
+            lease_expires_at=bindparam("p_lease_expires_at", type_=UTCDateTime()),
             heartbeat_at=now,
         )
         .returning(Run.id)
         .execution_options(synchronize_session=False)
     )
-    return session.execute(stmt).scalar_one_or_none()
 
 
 def interrupt_expired_leases(session: Session, now: datetime) -> list[int]:
