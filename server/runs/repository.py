@@ -109,16 +109,19 @@ def interrupt_expired_leases(session: Session, now: datetime) -> list[int]:
     One UPDATE ... RETURNING: when several server processes reap at once each row is
     returned to exactly one of them (the others see the new state after the row lock).
     """
-    stmt = (
+    return list(session.execute(_reap_statement(), {"p_now": now}).scalars())
+
+
+@lru_cache(maxsize=1)
+def _reap_statement() -> Update:
+    now = bindparam("p_now", type_=UTCDateTime())
+    return (
         update(Run)
         .where(Run.state.in_(ACTIVE_STATES), Run.lease_expires_at < now)
-        .values(
-            state="interrupted", finished_at=now, terminal_reason=LEASE_EXPIRED_REASON, lease_expires_at=None
-        )
+        .values(state="interrupted", finished_at=now, terminal_reason=LEASE_EXPIRED_REASON, lease_expires_at=None)
         .returning(Run.id)
         .execution_options(synchronize_session=False)
     )
-    return list(session.execute(stmt).scalars())
 
 
 def get_run(session: Session, run_id: int, *, for_update: bool = False) -> Run | None:
