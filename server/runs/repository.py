@@ -106,19 +106,27 @@ def _claim_statement(postgres: bool) -> Update:
 def interrupt_expired_leases(session: Session, now: datetime) -> list[int]:
     """Mark every claimed/running run whose lease has passed `interrupted`; their ids.
 
-    One UPDATE ... RETURNING: when several server processes reap at once each row is
-    returned to exactly one of them (the others see the new state after the row lock).
+    One UPDATE ... RETURNING. On PostgreSQL the rows are picked FOR UPDATE SKIP LOCKED: when
+    several reapers (server processes, claims) run at once each row goes to exactly one of
+    them and none waits for (or deadlocks with) another.
     """
-    return list(session.execute(_reap_statement(), {"p_now": now}).scalars())
+    return list(session.execute(_reap_statement(_is_postgres(session)), {"p_now": now}).scalars())
 
 
-@lru_cache(maxsize=1)
-def _reap_statement() -> Update:
+@lru_cache(maxsize=2)
+def _reap_statement(postgres: bool) -> Update:
     now = bindparam("p_now", type_=UTCDateTime())
+    expired = select(Run.id).where(Run.state.in_(ACTIVE_STATES), Run.lease_expires_at < now)
+    if postgres:
+        expired = expired.with_for_update(skip_locked=True)
     return (
         update(Run)
-        .where(Run.state.in_(ACTIVE_STATES), Run.lease_expires_at < now)
-        .values(state="interrupted", finished_at=now, terminal_reason=LEASE_EXPIRED_REASON, lease_expires_at=None)
+        .where(
+            Run.id.in_(expired.scalar_subquery()), Run.state.in_(ACTIVE_STATES), Run.lease_expires_at < now
+        )
+        .values(
+            state="interrupted", finished_at=now, terminal_reason=LEASE_EXPIRED_REASON, lease_expires_at=None
+        )
         .returning(Run.id)
         .execution_options(synchronize_session=False)
     )

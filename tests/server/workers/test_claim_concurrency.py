@@ -114,3 +114,48 @@ def test_udp_rig_never_runs_two_at_once_under_contention(database_url: str) -> N
     got = _claim_all(workers)
     claimed = [run_id for ids in got.values() for run_id in ids]
     assert len(claimed) == 1  # one run in flight; every other claim saw the rig busy
+
+
+def test_concurrent_reapers_interrupt_and_retry_each_run_once(database_url: str) -> None:
+    from datetime import timedelta
+
+    from server.runs.service import reap_expired_leases
+
+    upgrade(database_url)
+    rig_id, workers = _setup("sim", 60)
+    _claim_all(workers)  # every run claimed; now pretend every worker died
+    later = utcnow() + timedelta(seconds=3600)
+    reaped: list[int] = []
+    errors: list[BaseException] = []
+    barrier = threading.Barrier(N_CLAIMERS)
+
+    def reaper() -> None:
+        try:
+            barrier.wait()
+            session = new_session()
+            try:
+                reaped.extend(reap_expired_leases(session, later))
+                session.commit()
+            finally:
+                session.close()
+        except BaseException as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=reaper) for _ in range(N_CLAIMERS)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not errors, errors
+    assert len(reaped) == 60 and len(set(reaped)) == 60
+    session = new_session()
+    try:
+        rows = session.execute(
+            select(Run.id, Run.state, Run.attempt, Run.retry_of_id).where(Run.rig_id == rig_id)
+        ).all()
+    finally:
+        session.close()
+    retries = [r for r in rows if r.attempt == 2]
+    assert sorted(r.retry_of_id for r in retries) == sorted(reaped)  # exactly one retry each
+    assert all(r.state == "queued" for r in retries)
+    assert sum(r.state == "interrupted" for r in rows) == 60
