@@ -21,10 +21,10 @@ class Settings(BaseSettings):
     max_upload_bytes: int = Field(default=512 * 1024 * 1024, description="Largest accepted upload [bytes]")
     sqlite_busy_timeout_ms: int = 30_000
     lease_seconds: float = Field(default=15.0, description="Run lease length; a worker must heartbeat within it")
-    heartbeat_interval_s: float = Field(default=1.0, description="How often a worker heartbeats a run [s]")
-    reaper_interval_s: float = Field(default=1.0, description="How often the server reaps expired leases [s]")
-    run_max_retries: int = Field(default=2, description="Automatic retries of an interrupted sim-rig run")
-    retry_backoff_s: float = Field(default=5.0, description="Delay before retry k is claimable: base * 2**(k-1) [s]")
+    heartbeat_interval_s: float = Field(default=1.0, gt=0, description="How often a worker heartbeats a run [s]")
+    reaper_interval_s: float = Field(default=1.0, gt=0, description="How often the server reaps expired leases [s]")
+    run_max_retries: int = Field(default=2, ge=0, description="Automatic retries of an interrupted sim-rig run")
+    retry_backoff_s: float = Field(default=5.0, ge=0, description="Delay before retry k is claimable: base * 2**(k-1) [s]")
     demo_data: bool = Field(default=True, description="Load demo recordings into an empty database on `roadlab serve`")
 
     @property
