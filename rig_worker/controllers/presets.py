@@ -4,13 +4,14 @@ Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`
 `differential_evolution` over the log of the listed gains, the same budget of closed-loop
 evaluations per controller (TUNING_BUDGET), minimising the mean relative RMSE over the same
 training references (ISO 8608 class B at 50 km/h seed 101 and class D at 30 km/h seed 202,
-10 s each) on two training rigs (nominal; bulk modulus x0.8 with valve gain x0.85), default
-imperfections and the bike. Never the benchmark's references or its mismatch. Values are the
+10 s each) on three training rigs (nominal; bulk modulus x0.8 with valve gain x0.85; bulk
+modulus x0.85 with valve gain x1.15), default imperfections and the bike. Never the benchmark's references or its mismatch. Values are the
 optimiser's output rounded to 3 significant digits (TUNED_ON records the run).
 
 Presets:
   adaptive           the paper's law (Eq. 8-16, NOTES.md derivation) with normalised estimates,
-                     projection, exact sign(u), x2 from a differentiating filter: the default
+                     projection, exact sign(u), x2 from a differentiating filter, a tuned
+                     valve-lag lead and effective mass: the default
   backstepping       the same law with adaptation off (ablation)
   adaptive-extended  + extended-state observer (velocity and load force), load compensation,
                      desired-trajectory flow compensation and valve-lag compensation
@@ -20,48 +21,50 @@ Presets:
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
-TUNING_BUDGET = 600  # closed-loop evaluations per controller, each over 2 references x 2 rigs
-TUNED_ON = "benchmarks/tune_controllers.py --budget 600, mass_factor in [0.3, 4] (objectives in docs/simulation.md)"
+TUNING_BUDGET = 600  # closed-loop evaluations per controller, each over 2 references x 3 rigs
+TUNED_ON = "benchmarks/tune_controllers.py (budget 600, mass_factor in [0.3, 4]); objectives: pid 0.0273, backstepping 0.0175, adaptive 0.0204, adaptive-extended 0.0380"
 
 PID = ControllerSpec(
     name="pid",
     kind="pid",
-    pid=PidGains(kp_v_m=5740.0, ki_v_m_s=488.0, kd_v_s_m=9.73, kff_v_s_m=14.7, derivative_cutoff_hz=357.0),
+    pid=PidGains(kp_v_m=5010.0, ki_v_m_s=90.3, kd_v_s_m=8.06, kff_v_s_m=13.6, derivative_cutoff_hz=383.0),
 )
 
 # the paper's structure: differentiator velocity, estimated x2 in the flow term, no extras
-_PAPER_STRUCTURE = dict(
+_PAPER_STRUCTURE = BacksteppingGains(
     observer="diff", load_compensation=False, desired_compensation=False, command_filter_hz=60.0
 )
 
 BACKSTEPPING = ControllerSpec(
     name="backstepping",
     kind="backstepping",
-    backstepping=BacksteppingGains(
-        k1_per_s=689.0,
-        k2_per_s=878.0,
-        k3_per_s=743.0,
-        observer_hz=18.5,
-        mass_factor=2.13,
-        valve_tau_s=1.10e-3,
-        **_PAPER_STRUCTURE,
+    backstepping=replace(
+        _PAPER_STRUCTURE,
+        k1_per_s=508.0,
+        k2_per_s=646.0,
+        k3_per_s=470.0,
+        observer_hz=107.0,
+        mass_factor=3.91,
+        valve_tau_s=2.76e-3,
     ),
 )
 
 ADAPTIVE = ControllerSpec(
     name="adaptive",
     kind="backstepping",
-    backstepping=BacksteppingGains(
-        k1_per_s=485.0,
-        k2_per_s=519.0,
-        k3_per_s=636.0,
-        observer_hz=111.0,
-        mass_factor=3.66,
-        valve_tau_s=1.89e-3,
-        gamma=(0.00871, 0.0, 0.386),
-        **_PAPER_STRUCTURE,
+    backstepping=replace(
+        _PAPER_STRUCTURE,
+        k1_per_s=1420.0,
+        k2_per_s=852.0,
+        k3_per_s=152.0,
+        observer_hz=101.0,
+        mass_factor=2.54,
+        valve_tau_s=1.28e-3,
+        gamma=(0.0294, 0.0, 0.00261),
     ),
 )
 
@@ -69,16 +72,16 @@ ADAPTIVE_EXTENDED = ControllerSpec(
     name="adaptive-extended",
     kind="backstepping",
     backstepping=BacksteppingGains(
-        k1_per_s=485.0,
-        k2_per_s=221.0,
-        k3_per_s=404.0,
-        gamma=(1.31, 0.0, 0.00102),
+        k1_per_s=175.0,
+        k2_per_s=324.0,
+        k3_per_s=207.0,
+        gamma=(0.431, 0.0, 0.000457),
         observer="eso",
-        observer_hz=101.0,
-        mass_factor=1.80,
+        observer_hz=124.0,
+        mass_factor=3.07,
         load_compensation=True,
-        valve_tau_s=4.76e-3,
-        command_filter_hz=125.0,
+        valve_tau_s=3.47e-3,
+        command_filter_hz=117.0,
         desired_compensation=True,
     ),
 )
@@ -88,7 +91,8 @@ ADAPTIVE_EXTENDED = ControllerSpec(
 PAPER_GAINS = ControllerSpec(
     name="paper-gains",
     kind="backstepping",
-    backstepping=BacksteppingGains(
+    backstepping=replace(
+        _PAPER_STRUCTURE,
         k1_per_s=9800.0,
         k2_per_s=5000.0,
         k3_per_s=3600.0,
@@ -100,7 +104,6 @@ PAPER_GAINS = ControllerSpec(
         theta_hi=(3.0, 1e12, 3.0),
         observer_hz=200.0,
         valve_tau_s=0.0,
-        **_PAPER_STRUCTURE,
     ),
 )
 

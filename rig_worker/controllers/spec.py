@@ -80,10 +80,9 @@ class ControllerSpec:
 
     def with_gains(self, **changes: Any) -> ControllerSpec:
         """A copy with some gains replaced (keys of PidGains or BacksteppingGains)."""
-        target = self.pid if self.kind == "pid" else self.backstepping
-        return replace(
-            self, **{("pid" if self.kind == "pid" else "backstepping"): replace(target, **changes)}
-        )
+        if self.kind == "pid":
+            return replace(self, pid=replace(self.pid, **changes))
+        return replace(self, backstepping=replace(self.backstepping, **changes))
 
     def to_dict(self) -> dict[str, Any]:
         gains = asdict(self.pid if self.kind == "pid" else self.backstepping)
@@ -99,13 +98,13 @@ class ControllerSpec:
         params[:, L.CP_DT] = dt_s
         params[:, L.CP_UMAX] = nominal.output_max_v
         if self.kind == "pid":
-            g = self.pid
-            params[:, L.PID_KP] = g.kp_v_m
-            params[:, L.PID_KI] = g.ki_v_m_s
-            params[:, L.PID_KD] = g.kd_v_s_m
-            params[:, L.PID_KFF] = g.kff_v_s_m
-            params[:, L.PID_WD] = 2 * np.pi * g.derivative_cutoff_hz
-            params[:, L.CP_LEAD] = g.reference_lead_s
+            pg = self.pid
+            params[:, L.PID_KP] = pg.kp_v_m
+            params[:, L.PID_KI] = pg.ki_v_m_s
+            params[:, L.PID_KD] = pg.kd_v_s_m
+            params[:, L.PID_KFF] = pg.kff_v_s_m
+            params[:, L.PID_WD] = 2 * np.pi * pg.derivative_cutoff_hz
+            params[:, L.CP_LEAD] = pg.reference_lead_s
             return L.KIND_PID, params, state
         if self.kind != "backstepping":
             raise ValueError(f"unknown controller kind {self.kind!r}")
@@ -138,16 +137,16 @@ def spec_from_dict(data: dict[str, Any]) -> ControllerSpec:
     """Inverse of `ControllerSpec.to_dict` (for run payloads); raises ValueError on unknown fields."""
     kind = data.get("kind")
     gains = dict(data.get("gains") or {})
-    cls = PidGains if kind == "pid" else BacksteppingGains if kind == "backstepping" else None
-    if cls is None:
+    if kind not in ("pid", "backstepping"):
         raise ValueError(f"unknown controller kind {kind!r}")
-    known = {f.name for f in fields(cls)}
+    known = {f.name for f in fields(PidGains if kind == "pid" else BacksteppingGains)}
     unknown = set(gains) - known
     if unknown:
         raise ValueError(f"unknown gains for {kind}: {sorted(unknown)}")
     for key in ("gamma", "theta_lo", "theta_hi"):
         if key in gains:
             gains[key] = tuple(float(v) for v in gains[key])
-    obj = cls(**gains)
     name = str(data.get("name", kind))
-    return ControllerSpec(name=name, kind=kind, **({"pid": obj} if kind == "pid" else {"backstepping": obj}))
+    if kind == "pid":
+        return ControllerSpec(name=name, kind="pid", pid=PidGains(**gains))
+    return ControllerSpec(name=name, kind="backstepping", backstepping=BacksteppingGains(**gains))

@@ -79,8 +79,8 @@ def iso8608_profile(
     amp[band] = np.sqrt(2.0 * gd0 * (n[band] / N0_CYCLES_PER_M) ** (-WAVINESS) * dn)
     # x_j = sum_k amp_k cos(2 pi k j / m + phase_k)  ==  irfft of (m/2) amp e^{i phase}
     spectrum = 0.5 * m * amp * np.exp(1j * phase)
-    elevation = np.fft.irfft(spectrum, n=m)
-    distance = np.arange(m) * dx_m
+    elevation = np.asarray(np.fft.irfft(spectrum, n=m), dtype=np.float64)
+    distance = np.arange(m, dtype=np.float64) * dx_m
     return distance, elevation
 
 
