@@ -211,6 +211,8 @@ def retry_of(session: Session, run: Run, now: datetime) -> Run | None:
     rig = get_rig(session, run.rig_id)
     if rig.kind != "sim" or run.state != "interrupted" or run.attempt > settings.run_max_retries:
         return None
+    if run.abort_requested:  # the operator wanted it stopped; a lost worker does not undo that
+        return None
     if run.retried_by_id is not None:
         return None
     retry = Run(

@@ -118,3 +118,15 @@ def test_heartbeats_keep_the_lease(client, monkeypatch) -> None:
         assert lab.heartbeat(run["id"], token).status_code == 200
     assert lab.get_run(run["id"])["state"] == "running"
     assert lab.upload(run["id"], token).status_code == 200
+
+
+def test_a_run_the_operator_aborted_is_not_retried_when_its_worker_is_lost(client) -> None:
+    lab = Lab(client)
+    rig = lab.rig()
+    run = lab.run(rig["id"], make_reference())
+    claim = lab.claim(lab.register())
+    lab.start(run["id"], claim["lease_token"])
+    assert client.post(f"/api/runs/{run['id']}/abort").json()["abort_requested"] is True
+    assert reap_at(utcnow() + timedelta(seconds=60)) == [run["id"]]
+    got = lab.get_run(run["id"])
+    assert got["state"] == "interrupted" and got["retried_by_id"] is None
