@@ -43,6 +43,10 @@ def test_blocks_execute_in_order_and_complete(client) -> None:
     first = lab.claim(workers[0])
     assert lab.claim(workers[1]) is None  # at most one run of a campaign in flight
     lab.start(first["run"]["id"], first["lease_token"])
+    lab.heartbeat(first["run"]["id"], first["lease_token"], fraction=0.5, elapsed_s=1.5, eta_s=1.5)
+    running = _get(client, camp["id"])
+    assert running["progress"]["eta_s"] == 1.5 + 3.0 + 3 * 4.0  # half of the current run left
+    assert running["progress"]["current_block_position"] == 0
     assert lab.upload(first["run"]["id"], first["lease_token"]).status_code == 200
     order = [(first["run"]["reference_id"], first["run"]["repetition"], first["run"]["controller"]["kind"])]
 
