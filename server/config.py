@@ -12,7 +12,9 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="ROADLAB_", env_file=None, extra="ignore")
 
-    data_dir: Path = Field(default=Path("data"), description="Directory for the SQLite file and other local state")
+    data_dir: Path = Field(
+        default=Path("data"), description="Directory for the SQLite file and other local state"
+    )
     database_url: str | None = Field(
         default=None, description="SQLAlchemy URL; default sqlite:///<data_dir>/roadlab.sqlite3"
     )
@@ -20,12 +22,24 @@ class Settings(BaseSettings):
     port: int = 8000
     max_upload_bytes: int = Field(default=512 * 1024 * 1024, description="Largest accepted upload [bytes]")
     sqlite_busy_timeout_ms: int = 30_000
-    lease_seconds: float = Field(default=15.0, description="Run lease length; a worker must heartbeat within it")
-    heartbeat_interval_s: float = Field(default=1.0, gt=0, description="How often a worker heartbeats a run [s]")
-    reaper_interval_s: float = Field(default=1.0, gt=0, description="How often the server reaps expired leases [s]")
-    run_max_retries: int = Field(default=2, ge=0, description="Automatic retries of an interrupted sim-rig run")
-    retry_backoff_s: float = Field(default=5.0, ge=0, description="Delay before retry k is claimable: base * 2**(k-1) [s]")
-    demo_data: bool = Field(default=True, description="Load demo recordings into an empty database on `roadlab serve`")
+    lease_seconds: float = Field(
+        default=15.0, description="Run lease length; a worker must heartbeat within it"
+    )
+    heartbeat_interval_s: float = Field(
+        default=1.0, gt=0, description="How often a worker heartbeats a run [s]"
+    )
+    reaper_interval_s: float = Field(
+        default=1.0, gt=0, description="How often the server reaps expired leases [s]"
+    )
+    run_max_retries: int = Field(
+        default=2, ge=0, description="Automatic retries of an interrupted sim-rig run"
+    )
+    retry_backoff_s: float = Field(
+        default=5.0, ge=0, description="Delay before retry k is claimable: base * 2**(k-1) [s]"
+    )
+    demo_data: bool = Field(
+        default=True, description="Load demo recordings into an empty database on `roadlab serve`"
+    )
 
     @property
     def resolved_database_url(self) -> str:
@@ -38,7 +52,7 @@ def normalise_database_url(url: str) -> str:
     """Let users write postgresql://... and still get the psycopg 3 driver."""
     for prefix in ("postgresql://", "postgres://"):
         if url.startswith(prefix):
-            return "postgresql+psycopg://" + url[len(prefix):]
+            return "postgresql+psycopg://" + url[len(prefix) :]
     return url
 
 

@@ -29,7 +29,18 @@ def _worker_available() -> bool:
 
 
 def _start_worker(url: str) -> subprocess.Popen[bytes]:
-    cmd = [sys.executable, "-m", "server.cli", "worker", "--server", url, "--rig", "sim", "--rig-name", "sim-1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "server.cli",
+        "worker",
+        "--server",
+        url,
+        "--rig",
+        "sim",
+        "--rig-name",
+        "sim-1",
+    ]
     return subprocess.Popen(cmd)
 
 

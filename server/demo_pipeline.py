@@ -28,7 +28,10 @@ from server.rigs.service import create_rig
 log = logging.getLogger(__name__)
 
 DEMO_RIG = "sim-1"  # the rig `roadlab demo`'s worker serves
-FIT_WINDOW_S = (2.0, 22.0)  # 20 s of each ride: segmented, K = 72 per segment (one K = 72 fit cannot hold 20 s)
+FIT_WINDOW_S = (
+    2.0,
+    22.0,
+)  # 20 s of each ride: segmented, K = 72 per segment (one K = 72 fit cannot hold 20 s)
 TARGET_PEAK_M = 0.020  # 20 mm peak, scaled down further to the valve's velocity limit if needed
 
 
@@ -38,7 +41,15 @@ def _reference_for(session: Session, recording: Recording) -> int:
     rear = next((n for n in names if "rear" in n), None)
     fits = []
     for channel in (front, rear) if rear else (front,):
-        body = FitCreate(channel=channel, start_s=FIT_WINDOW_S[0], end_s=FIT_WINDOW_S[1], k=72, segmented=True)
+        body = FitCreate.model_validate(
+            {
+                "channel": channel,
+                "start_s": FIT_WINDOW_S[0],
+                "end_s": FIT_WINDOW_S[1],
+                "k": 72,
+                "segmented": True,
+            }
+        )
         fits.append(create_fit(session, recording.id, body))
     ref = create_from_fits(
         session,
@@ -60,7 +71,9 @@ def _reference_for(session: Session, recording: Recording) -> int:
 def _demo_rig(session: Session) -> Rig:
     rig = session.scalars(select(Rig).where(Rig.name == DEMO_RIG)).first()
     if rig is None:
-        body = RigCreate.model_validate({"name": DEMO_RIG, "kind": "sim", "description": "demo simulated rig"})
+        body = RigCreate.model_validate(
+            {"name": DEMO_RIG, "kind": "sim", "description": "demo simulated rig"}
+        )
         rig = create_rig(session, body)
     return rig
 

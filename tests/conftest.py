@@ -10,7 +10,9 @@ from pathlib import Path
 import pytest
 
 SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
-POSTGRES_ADMIN_URL = os.environ.get("ROADLAB_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+POSTGRES_ADMIN_URL = os.environ.get(
+    "ROADLAB_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+)
 
 
 def postgres_available() -> str | None:
@@ -81,7 +83,7 @@ def database_url(request: pytest.FixtureRequest) -> str:
 
 
 @pytest.fixture
-def client(database_url: str) -> Iterator["object"]:
+def client(database_url: str) -> Iterator[object]:
     """A TestClient on a freshly migrated database (alembic upgrade head, never create_all)."""
     from fastapi.testclient import TestClient
 
