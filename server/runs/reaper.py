@@ -6,14 +6,33 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import AsyncIterator
+from datetime import timedelta
 
 from sqlalchemy.exc import SQLAlchemyError
 
 from server.config import get_settings
-from server.db import new_session
+from server.db import new_session, utcnow
+from server.runs.repository import extend_active_leases
 from server.runs.service import reap_expired_leases
 
 log = logging.getLogger("roadlab.reaper")
+
+
+def grant_restart_grace() -> list[int]:
+    """At server start, give every run in flight one fresh lease to reach the server again.
+
+    Its worker may have been retrying heartbeats against the server that was down; reaping at
+    once would interrupt runs whose workers are alive. A dead worker's run is interrupted one
+    lease after the restart. Safe for fencing: the run was never re-queued, so the only valid
+    token is still the one its worker holds.
+    """
+    session = new_session()
+    try:
+        ids = extend_active_leases(session, utcnow() + timedelta(seconds=get_settings().lease_seconds))
+        session.commit()
+        return ids
+    finally:
+        session.close()
 
 
 def reap_once() -> list[int]:
@@ -45,7 +64,14 @@ async def _loop(interval_s: float) -> None:
 
 @contextlib.asynccontextmanager
 async def background_reaper() -> AsyncIterator[None]:
-    """Run the reaper for the lifetime of the app (FastAPI lifespan)."""
+    """Run the reaper for the lifetime of the app (FastAPI lifespan); first, before any request
+    is served (claims reap too), grant the runs in flight their restart grace."""
+    try:
+        extended = await asyncio.to_thread(grant_restart_grace)
+        if extended:
+            log.warning("server start: runs %s in flight get a fresh lease to reconnect", extended)
+    except Exception:  # an unmigrated or unreachable database: the loop reports it from now on
+        log.exception("could not extend the leases of runs in flight at start")
     task = asyncio.create_task(_loop(get_settings().reaper_interval_s), name="lease-reaper")
     try:
         yield

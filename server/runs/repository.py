@@ -132,6 +132,20 @@ def _reap_statement(postgres: bool) -> Update:
     )
 
 
+def extend_active_leases(session: Session, until: datetime) -> list[int]:
+    """Give every claimed/running run a lease until at least `until`; the ids extended."""
+    stmt = (
+        update(Run)
+        .where(
+            Run.state.in_(ACTIVE_STATES), or_(Run.lease_expires_at.is_(None), Run.lease_expires_at < until)
+        )
+        .values(lease_expires_at=until)
+        .returning(Run.id)
+        .execution_options(synchronize_session=False)
+    )
+    return list(session.execute(stmt).scalars())
+
+
 def get_run(session: Session, run_id: int, *, for_update: bool = False) -> Run | None:
     stmt = select(Run).where(Run.id == run_id).execution_options(populate_existing=True)
     if for_update and _is_postgres(session):

@@ -130,3 +130,32 @@ def test_a_run_the_operator_aborted_is_not_retried_when_its_worker_is_lost(clien
     assert reap_at(utcnow() + timedelta(seconds=60)) == [run["id"]]
     got = lab.get_run(run["id"])
     assert got["state"] == "interrupted" and got["retried_by_id"] is None
+
+
+def test_server_restart_grants_runs_in_flight_a_fresh_lease(database_url: str, monkeypatch) -> None:
+    """A worker that retried through a server outage longer than its lease keeps its run."""
+    from fastapi.testclient import TestClient
+
+    from server.main import create_app
+    from server.migrate import upgrade
+    from server.runs.models import Run
+
+    configure(monkeypatch, lease_seconds=30.0)
+    upgrade(database_url)
+    with TestClient(create_app()) as first:
+        lab = Lab(first)
+        run = lab.run(lab.rig()["id"], make_reference())
+        claim = lab.claim(lab.register())
+        token = claim["lease_token"]
+        lab.start(run["id"], token)
+    session = new_session()  # the server was down for longer than the lease
+    session.get(Run, run["id"]).lease_expires_at = utcnow() - timedelta(seconds=5)
+    session.commit()
+    session.close()
+    with TestClient(create_app()) as second:
+        lab = Lab(second)
+        got = lab.get_run(run["id"])
+        assert got["state"] == "running"
+        assert datetime.fromisoformat(got["lease_expires_at"]) > datetime.now(UTC) + timedelta(seconds=20)
+        assert lab.heartbeat(run["id"], token).status_code == 200
+        assert lab.upload(run["id"], token).status_code == 200
