@@ -41,6 +41,7 @@ DEFAULT_FADE_S = 1.0  # fade-in and fade-out duration [s]
 DEFAULT_CHECK_RATE_HZ = 2000.0  # grid on which limits are checked [Hz]
 DEFAULT_LOOP_RATE_HZ = 1000.0  # sampling rate for workers [Hz] (paper: 1 kHz)
 MAX_SAMPLE_RATE_HZ = 100_000.0
+MAX_DURATION_S = 3600.0  # longest reference [s]; durability campaigns repeat shorter ones
 _CHUNK = 16_384  # evaluation chunk (bounds memory for harmonic sums: chunk x K)
 _SCALE_SAFETY = 1.0 - 1e-9  # scaling to a limit lands just inside it
 _GRID_POINTS_PER_PERIOD = 40  # the check grid resolves the fastest content this finely
@@ -412,6 +413,11 @@ def _window(front: ActuatorSource, rear: ActuatorSource, options: ShapingOptions
         raise BadInput(
             f"window [{start:.6g}, {end:.6g}] s lies outside what the sources cover with the rear delay: "
             f"[{lo:.6g}, {hi:.6g}] s"
+        )
+    if end - start > MAX_DURATION_S:
+        raise BadInput(
+            f"the reference window is {end - start:.6g} s, longer than the {MAX_DURATION_S:g} s maximum; "
+            "use a shorter window (campaigns repeat references)"
         )
     if end - start < 2 * options.fade_s:
         raise BadInput(

@@ -463,3 +463,9 @@ def test_check_grid_follows_fast_content():
     assert np.abs(ev[1]).max() <= ref.envelope.max_velocity_m_s
     slow = shape_reference(*delayed_pair(series([1.0], [0.004]), 0.0, (0.0, 4.0)))
     assert slow.usage.check_rate_hz == 2000.0
+
+
+def test_overlong_references_are_refused():
+    hs = series([1.0], [0.001])
+    with pytest.raises(BadInput, match="longer than the 3600 s maximum"):
+        shape_reference(*channel_pair(hs, hs), options=ShapingOptions(start_s=0.0, end_s=4000.0))
