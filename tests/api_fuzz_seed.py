@@ -1,0 +1,94 @@
+"""Real objects for the API fuzz tests, made through the public REST API so that fuzzed path ids exist.
+
+One `seed(client)` call uploads a small generated CSV recording, fits it, builds a reference from
+the fit, registers a simulated rig (POST /api/workers/register), queues runs on it, executes one to
+completion (claim, start, result upload) so its report exists, leaves one claimed with a live lease,
+and schedules a campaign. The ids are returned in a frozen `Seeds`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from tests.server.fits.recording_helpers import create_fit, upload_recording
+from tests.server.runs.lab import Lab
+
+
+@dataclass(frozen=True)
+class Seeds:
+    """Ids of live objects (all existing right after `seed`), per path parameter name."""
+
+    recording_id: int
+    channel_names: tuple[str, ...]
+    fit_id: int
+    reference_id: int
+    rig_id: int
+    worker_id: int
+    completed_run_id: int  # has a result and a report
+    leased_run_id: int  # claimed by `worker_id`, started, lease held by `lease_token`
+    lease_token: str
+    queued_run_id: int
+    campaign_id: int
+
+    def ids_for(self, parameter: str) -> tuple[Any, ...]:
+        """Existing values for a path parameter (empty when the name is not one we seed)."""
+        return {
+            "recording_id": (self.recording_id,),
+            "channel_name": self.channel_names,
+            "fit_id": (self.fit_id,),
+            "reference_id": (self.reference_id,),
+            "rig_id": (self.rig_id,),
+            "worker_id": (self.worker_id,),
+            "run_id": (self.completed_run_id, self.leased_run_id, self.queued_run_id),
+            "campaign_id": (self.campaign_id,),
+        }.get(parameter, ())
+
+
+def seed(client: Any, index: int) -> Seeds:
+    """Create one of everything through the API; a distinct `index` per call keeps names and content unique."""
+    lab = Lab(client)
+    recording_id = upload_recording(client, seed=index)
+    channels = client.get(f"/api/recordings/{recording_id}/channels")
+    assert channels.status_code == 200, channels.text
+    names = tuple(str(c["name"]) for c in channels.json()) if isinstance(channels.json(), list) else ()
+    fit = create_fit(client, recording_id)
+    r = client.post("/api/references", json={"front_fit_id": fit["id"], "delay_s": 0.1, "scale_to_fit": True})
+    assert r.status_code == 201, r.text
+    reference_id = int(r.json()["id"])
+
+    r = client.post(
+        "/api/workers/register",
+        json={"rig_name": f"fuzz-sim-{index}", "rig_kind": "sim", "hostname": "fuzz", "pid": 1},
+    )
+    assert r.status_code == 201, r.text
+    worker_id, rig_id = int(r.json()["worker_id"]), int(r.json()["rig_id"])
+
+    completed = lab.run(rig_id, reference_id, priority=3)
+    claim = lab.execute_next(worker_id)
+    assert claim is not None and claim["run"]["id"] == completed["id"], claim
+    leased = lab.run(rig_id, reference_id, priority=2)
+    lease = lab.claim(worker_id)
+    assert lease is not None and lease["run"]["id"] == leased["id"], lease
+    assert lab.start(leased["id"], lease["lease_token"]).status_code == 200
+    queued = lab.run(rig_id, reference_id, priority=1)
+
+    r = client.post(
+        "/api/campaigns",
+        json={"name": f"fuzz {index}", "rig_id": rig_id, "blocks": [{"reference_id": reference_id, "repetitions": 2}]},
+    )
+    assert r.status_code == 201, r.text
+    return Seeds(
+        recording_id=recording_id,
+        channel_names=names or ("az_front",),
+        fit_id=int(fit["id"]),
+        reference_id=reference_id,
+        rig_id=rig_id,
+        worker_id=worker_id,
+        completed_run_id=int(completed["id"]),
+        leased_run_id=int(leased["id"]),
+        lease_token=str(lease["lease_token"]),
+        queued_run_id=int(queued["id"]),
+        campaign_id=int(r.json()["id"]),
+    )
+

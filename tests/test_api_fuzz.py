@@ -1,0 +1,383 @@
+"""Property-based fuzzing of the whole REST API: no generated or hostile request may get a 5xx.
+
+Every operation in the app's OpenAPI document is fuzzed by schemathesis (schema-valid and
+schema-violating payloads, bounded and derandomised) against a migrated SQLite database seeded
+with real objects, so that path ids hit existing recordings, fits, references, rigs, runs,
+campaigns and workers about half of the time. Hand-written hostile requests (oversized and deeply
+nested JSON, wrong content types, non-UTF-8 bodies, huge path ids, bad pagination) follow.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import hypothesis.strategies as st
+import pytest
+import schemathesis
+from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, settings
+from schemathesis.checks import not_a_server_error
+from schemathesis.generation import GenerationMode
+
+from server.main import create_app
+from tests.api_fuzz_seed import Seeds, seed
+
+MAX_EXAMPLES = 25  # per operation and generation mode
+
+APP = create_app()
+
+
+def _without_lifespan(app: Any) -> Callable[..., Any]:
+    """The app for schemathesis' in-process client: its lifespan runs once, in the module's TestClient."""
+
+    async def asgi(scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if scope["type"] == "lifespan":
+            # Refusing before reading a message is how an ASGI app says "no lifespan support".
+            raise RuntimeError("lifespan is run by the fuzz module's TestClient")
+        await app(scope, receive, send)
+
+    return asgi
+
+
+schema = schemathesis.openapi.from_asgi("/openapi.json", _without_lifespan(APP))
+schema.config.generation.update(
+    modes=[GenerationMode.POSITIVE, GenerationMode.NEGATIVE], max_examples=MAX_EXAMPLES, deterministic=True
+)
+
+# The objects that exist for the operation under test (set by the `seeds` fixture, read by the hooks).
+_CURRENT: dict[str, Seeds] = {}
+_SEED_INDEX = itertools.count(1)
+
+
+@schema.hook
+def flatmap_path_parameters(context: Any, path_parameters: dict[str, Any]) -> st.SearchStrategy:
+    """Each path parameter: the generated value, or one that names a seeded object."""
+    seeds = _CURRENT.get("seeds")
+    if seeds is None or not path_parameters:
+        return st.just(path_parameters)
+    choices = {}
+    for name, value in path_parameters.items():
+        existing = seeds.ids_for(name)
+        choices[name] = st.one_of(st.just(value), st.sampled_from(existing)) if existing else st.just(value)
+    return st.fixed_dictionaries(choices)
+
+
+# Body fields that name other objects, and the seeded path parameter whose ids they take.
+_BODY_REFERENCES = {
+    "front_fit_id": "fit_id",
+    "rear_fit_id": "fit_id",
+    "fit_id": "fit_id",
+    "reference_id": "reference_id",
+    "rig_id": "rig_id",
+    "recording_id": "recording_id",
+    "channel": "channel_name",
+}
+
+
+def _with_seeded_references(value: Any, seeds: Seeds, pick: int) -> Any:
+    """`value` with every field that names an object (at any depth) set to a seeded one (`pick` chooses)."""
+    if isinstance(value, list):
+        return [_with_seeded_references(v, seeds, pick) for v in value]
+    if not isinstance(value, dict):
+        return value
+    out = {}
+    for key, item in value.items():
+        existing = seeds.ids_for(_BODY_REFERENCES.get(key, ""))
+        out[key] = existing[pick % len(existing)] if existing else _with_seeded_references(item, seeds, pick)
+    return out
+
+
+@schema.hook
+def flatmap_body(context: Any, body: Any) -> st.SearchStrategy:
+    """Bodies: sometimes name seeded objects (fits, rigs, references, channels) or carry the live lease token.
+
+    Without this almost every fuzzed POST stops at "fit 123456 not found" and the numerics behind it
+    (fitting, reference shaping, run creation, result upload) never see the fuzzed parameters.
+    """
+    seeds = _CURRENT.get("seeds")
+    if seeds is None or not isinstance(body, dict):
+        return st.just(body)
+    if "lease_token" in body:
+        return st.one_of(st.just(body), st.just({**body, "lease_token": seeds.lease_token}))
+    if isinstance(body.get("meta"), str):  # POST /api/runs/{id}/result: meta is a JSON string
+        meta = st.fixed_dictionaries(
+            {
+                "lease_token": st.just(seeds.lease_token),
+                "status": st.sampled_from(["completed", "failed", "aborted", "tripped", "bogus"]),
+                "reason": st.one_of(st.none(), st.text(max_size=20)),
+                "safety_events": st.just([]),
+            }
+        ).map(json.dumps)
+        return st.one_of(st.just(body), meta.map(lambda m: {**body, "meta": m}))
+    return st.one_of(
+        st.just(body), st.integers(0, 2).map(lambda pick: _with_seeded_references(body, seeds, pick))
+    )
+
+
+@pytest.fixture(scope="module")
+def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    """One migrated SQLite database for the module; the app's lifespan (run reaper) runs throughout."""
+    from server.config import get_settings
+    from server.db import engine_for
+    from server.migrate import upgrade
+
+    data_dir: Path = tmp_path_factory.mktemp("api-fuzz")
+    url = f"sqlite:///{data_dir / 'fuzz.sqlite3'}"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ROADLAB_DATABASE_URL", url)
+        mp.setenv("ROADLAB_DATA_DIR", str(data_dir))
+        mp.setenv("ROADLAB_DEMO_DATA", "false")
+        get_settings.cache_clear()
+        upgrade(url)
+        with TestClient(APP) as client:
+            yield client
+        engine_for(url).dispose()
+    get_settings.cache_clear()
+
+
+# Operations that change or consume the seeded objects get objects of their own.
+_MUTATING_SUFFIXES = ("/abort", "/cancel", "/pause", "/resume", "/start", "/heartbeat", "/result", "/claim")
+
+
+def _mutates(label: str) -> bool:
+    method, _, path = label.partition(" ")
+    return method in ("DELETE", "PATCH") or path.endswith(_MUTATING_SUFFIXES)
+
+
+@pytest.fixture
+def seeds(fuzz_client: TestClient, request: pytest.FixtureRequest) -> Iterator[Seeds]:
+    """Live objects for the operation under test: shared by read-only operations, fresh for mutating ones."""
+    label = getattr(request.node, "operation_label", "") or ""
+    if _mutates(label) or "shared" not in _CURRENT:
+        made = seed(fuzz_client, next(_SEED_INDEX))
+        if not _mutates(label):
+            _CURRENT["shared"] = made
+    else:
+        made = _CURRENT["shared"]
+    _CURRENT["seeds"] = made
+    yield made
+    _CURRENT.pop("seeds", None)
+
+
+@schema.parametrize()
+@settings(
+    max_examples=MAX_EXAMPLES,
+    derandomize=True,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+def test_no_operation_answers_5xx(case: Any, seeds: Seeds) -> None:
+    case.call_and_validate(checks=[not_a_server_error])
+
+
+# --- Hand-written hostile requests (both backends via the `client` fixture) -------------------------
+
+HUGE_IDS = ("99999999999999999999", str(2**31), str(2**63 - 1), str(2**63), str(2**64), "-1", "0", str(-(2**63) - 1))
+LIST_PATHS = ("/api/recordings", "/api/references", "/api/rigs", "/api/runs", "/api/campaigns")
+JSON_POSTS = ("/api/rigs", "/api/runs", "/api/references", "/api/campaigns", "/api/workers/register")
+MULTIPART_POSTS = ("/api/recordings", "/api/references/upload")
+
+
+def _id_routes() -> list[tuple[str, str]]:
+    """(method, path template) of every operation with an integer id in its path."""
+    routes = []
+    for path, operations in APP.openapi()["paths"].items():
+        for method, operation in operations.items():
+            params = [p for p in operation.get("parameters", []) if p["in"] == "path"]
+            if any(p["schema"].get("type") == "integer" for p in params):
+                routes.append((method.upper(), path))
+    return routes
+
+
+def _fill(path: str, value: str) -> str:
+    """`path` with every integer id set to `value` and a channel name where one is needed."""
+    return path.replace("{channel_name}", "az_front").format_map(_AnyId(value))
+
+
+class _AnyId(dict[str, str]):
+    def __init__(self, value: str) -> None:
+        super().__init__()
+        self.value = value
+
+    def __missing__(self, key: str) -> str:
+        return self.value
+
+
+class _Probe:
+    """Sends hostile requests and collects every answer that is not what it should be (all reported at once).
+
+    The test client re-raises an app exception instead of answering 500; that counts as a 500 here.
+    """
+
+    def __init__(self, client: TestClient) -> None:
+        self.client = client
+        self.problems: list[str] = []
+
+    def send(self, what: str, method: str, path: str, **kwargs: Any) -> tuple[int, Any]:
+        try:
+            r = self.client.request(method, path, **kwargs)
+        except Exception as exc:  # an unhandled exception in the app: the 5xx we hunt
+            self.problems.append(f"{what}: 500 ({type(exc).__name__}: {str(exc)[:200]})")
+            return 500, None
+        try:
+            body = r.json()
+        except ValueError:
+            body = None
+        if r.status_code >= 500:
+            self.problems.append(f"{what}: {r.status_code} {r.text[:200]}")
+        return r.status_code, body
+
+    def client_error(self, what: str, method: str, path: str, **kwargs: Any) -> None:
+        """The request must be refused with a 4xx carrying a JSON `detail`."""
+        status, body = self.send(what, method, path, **kwargs)
+        if status < 500 and not (400 <= status < 500 and isinstance(body, dict) and "detail" in body):
+            self.problems.append(f"{what}: expected a 4xx with 'detail', got {status} {str(body)[:200]}")
+
+    def check(self) -> None:
+        assert not self.problems, "\n".join(self.problems)
+
+
+def test_huge_and_negative_path_ids_are_4xx(client: TestClient) -> None:
+    """Ids beyond the database's 64-bit integers (or below 1) name nothing: 404/422, never an overflow 500."""
+    routes = _id_routes()
+    assert len(routes) >= 20, routes  # the whole API, not an empty schema
+    probe = _Probe(client)
+    for method, template in routes:
+        for value in HUGE_IDS:
+            path = _fill(template, value)
+            what = f"{method} {path}"
+            if template.endswith("/result"):
+                meta = json.dumps({"lease_token": "x", "status": "completed"})
+                probe.client_error(what, method, path, data={"meta": meta}, files={"recording": ("r.npz", b"x")})
+            elif template.endswith(("/start", "/heartbeat")):
+                probe.client_error(what, method, path, json={"lease_token": "x"})
+            else:
+                probe.client_error(what, method, path)
+    probe.check()
+
+
+def test_pagination_bounds(client: TestClient) -> None:
+    """Negative offsets/limits are 422; a huge limit is 422 or a capped page; a huge offset is an empty page."""
+    probe = _Probe(client)
+    for path in LIST_PATHS:
+        for params in ({"offset": -1}, {"limit": -1}, {"limit": 0}, {"offset": "x"}, {"limit": 1.5}):
+            status, _ = probe.send(f"GET {path} {params}", "GET", path, params=params)
+            if status != 422:
+                probe.problems.append(f"GET {path} {params}: expected 422, got {status}")
+        for params in ({"limit": 10**9}, {"limit": 10**30}, {"offset": 10**9}, {"offset": 2**63}, {"offset": 10**30}):
+            status, body = probe.send(f"GET {path} {params}", "GET", path, params=params)
+            if status == 200:
+                if len(body["items"]) > 1000 or ("offset" in params and body["items"]):
+                    probe.problems.append(f"GET {path} {params}: page of {len(body['items'])} items")
+            elif status != 422:
+                probe.problems.append(f"GET {path} {params}: expected 200 or 422, got {status}")
+    probe.check()
+
+
+def test_oversized_json_is_4xx(client: TestClient) -> None:
+    """Megabytes of JSON (one long string, a long array) are refused with a 4xx, not parsed into a 500."""
+    probe = _Probe(client)
+    probe.client_error("8 MB rig name", "POST", "/api/rigs", json={"name": "r" * 8_000_000, "kind": "sim"})
+    blocks = [{"reference_id": 1, "repetitions": 1}] * 20_000
+    probe.client_error(
+        "20k campaign blocks", "POST", "/api/campaigns", json={"name": "big", "rig_id": 1, "blocks": blocks}
+    )
+    for path in JSON_POSTS:
+        probe.client_error(f"POST {path} 100k-element array", "POST", path, json=[0.0] * 100_000)
+    probe.check()
+
+
+def test_deeply_nested_json_is_4xx(client: TestClient) -> None:
+    """Nesting deeper than any parser's recursion limit: 4xx (the JSON decoder's RecursionError must not leak)."""
+    depth = 100_000
+    probe = _Probe(client)
+    for body in ("[" * depth + "]" * depth, '{"a":' * depth + "1" + "}" * depth):
+        for path in JSON_POSTS:
+            probe.client_error(
+                f"POST {path} nested {body[:2]}...",
+                "POST",
+                path,
+                content=body.encode(),
+                headers={"content-type": "application/json"},
+            )
+    probe.client_error("rig with 200-deep plant", "POST", "/api/rigs", json={"name": "n", "plant": _nest(200)})
+    probe.check()
+
+
+def _nest(depth: int) -> Any:
+    value: Any = 1.0
+    for _ in range(depth):
+        value = {"x": value}
+    return value
+
+
+def test_wrong_content_types_are_4xx(client: TestClient) -> None:
+    """JSON endpoints given form/text/XML, multipart endpoints given JSON or a bare body: 4xx."""
+    probe = _Probe(client)
+    good_rig = json.dumps({"name": "ct", "kind": "sim"}).encode()
+    for path in JSON_POSTS:
+        for ctype in ("text/plain", "application/xml", "application/x-www-form-urlencoded", "multipart/form-data"):
+            probe.client_error(f"POST {path} as {ctype}", "POST", path, content=good_rig, headers={"content-type": ctype})
+        probe.client_error(f"POST {path} multipart", "POST", path, files={"file": ("a.json", good_rig)})
+        probe.client_error(f"POST {path} empty", "POST", path)
+    for path in MULTIPART_POSTS + ("/api/runs/1/result",):
+        probe.client_error(f"POST {path} JSON", "POST", path, json={"file": "abc", "lease_token": "x"})
+        for ctype in ("multipart/form-data", "multipart/form-data; boundary=", "multipart/form-data; boundary=zz"):
+            probe.client_error(
+                f"POST {path} broken {ctype}", "POST", path, content=b"--zz\r\ngarbage", headers={"content-type": ctype}
+            )
+        probe.client_error(
+            f"POST {path} bare CSV", "POST", path, content=b"t,x\n0,1\n", headers={"content-type": "text/csv"}
+        )
+    probe.check()
+
+
+def test_non_utf8_bodies_are_4xx(client: TestClient) -> None:
+    """Bytes that are not UTF-8 (as JSON, as multipart metadata fields, as a file name) never give a 5xx."""
+    probe = _Probe(client)
+    for body in (b'{"name": "caf\xe9", "kind": "sim"}', b"\xff\xfe{\x00}\x00", b"\x80\x81\x82"):
+        for path in JSON_POSTS:
+            probe.client_error(
+                f"POST {path} non-UTF-8 JSON {body[:8]!r}",
+                "POST",
+                path,
+                content=body,
+                headers={"content-type": "application/json"},
+            )
+    csv = b"t [s],x [m]\n" + b"".join(b"%.3f,%d\n" % (i / 1000, i % 2) for i in range(64))
+    boundary = b"fuzzboundary"
+    parts = [
+        (b'form-data; name="name"', b"caf\xe9 \xff"),
+        (b'form-data; name="file"; filename="r\xe9\xff.csv"', csv),
+    ]
+    body = b"".join(
+        b"--" + boundary + b"\r\nContent-Disposition: " + disp + b"\r\n\r\n" + payload + b"\r\n" for disp, payload in parts
+    ) + b"--" + boundary + b"--\r\n"
+    headers = {"content-type": "multipart/form-data; boundary=fuzzboundary"}
+    for path in MULTIPART_POSTS:
+        probe.send(f"POST {path} non-UTF-8 fields", "POST", path, content=body, headers=headers)
+    latin1 = "t [s],h\xf6he [m]\n0,1\n0.001,2\n0.002,1\n".encode("latin-1")
+    probe.send("POST /api/recordings latin-1 CSV", "POST", "/api/recordings", files={"file": ("latin1.csv", latin1)})
+    probe.check()
+
+
+def test_huge_query_numbers_are_4xx(client: TestClient) -> None:
+    """Sampling knobs far beyond their range (points, rates, windows) are refused, not allocated."""
+    probe = _Probe(client)
+    cases = [
+        ("/api/recordings/1/channels/az_front/samples", {"max_points": 10**9}),
+        ("/api/recordings/1/channels/az_front/samples", {"start": "nan"}),
+        ("/api/recordings/1/channels/az_front/samples", {"start": 1e308, "end": "inf"}),
+        ("/api/references/1/samples", {"rate": 1e12}),
+        ("/api/references/1/samples", {"rate": "nan"}),
+        ("/api/references/1/samples", {"start": "-inf", "end": "inf"}),
+        ("/api/fits/1", {"max_points": 10**9}),
+    ]
+    for path, params in cases:
+        probe.client_error(f"GET {path} {params}", "GET", path, params=params)
+    probe.check()
