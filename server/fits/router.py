@@ -2,29 +2,32 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Path, Query, Response
 
 from server.db import SessionDep
 from server.fits import service
 from server.fits.schemas import FitCreate, FitList, FitRead
+from server.references.schemas import MAX_ID
 
 router = APIRouter(tags=["fits"])
 
+Id = Annotated[int, Path(ge=1, le=MAX_ID)]
+
 
 @router.post("/recordings/{recording_id}/fits", status_code=201, response_model=FitRead)
-def create_fit(recording_id: int, body: FitCreate, session: SessionDep) -> FitRead:
+def create_fit(recording_id: Id, body: FitCreate, session: SessionDep) -> FitRead:
     """Fit one channel window: metrics, frequencies, cos/sin coefficients, spectra, R^2 vs K."""
     return service.to_read(session, service.create_fit(session, recording_id, body))
 
 
 @router.get("/recordings/{recording_id}/fits", response_model=FitList)
 def list_fits(
-    recording_id: int,
+    recording_id: Id,
     session: SessionDep,
     channel: str | None = None,
-    offset: int = Query(0, ge=0),
+    offset: int = Query(0, ge=0, le=MAX_ID),
     limit: int = Query(50, ge=1, le=500),
 ) -> FitList:
     return service.list_fits(session, recording_id, offset=offset, limit=limit, channel=channel)
@@ -32,7 +35,7 @@ def list_fits(
 
 @router.get("/fits/{fit_id}", response_model=FitRead)
 def read_fit(
-    fit_id: int,
+    fit_id: Id,
     session: SessionDep,
     include: Literal["overlay"] | None = Query(None, description="overlay: measured vs fitted acceleration"),
     max_points: int = Query(service.DEFAULT_OVERLAY_POINTS, ge=2, le=service.MAX_OVERLAY_POINTS),
@@ -42,7 +45,7 @@ def read_fit(
 
 
 @router.delete("/fits/{fit_id}", status_code=204)
-def delete_fit(fit_id: int, session: SessionDep) -> Response:
+def delete_fit(fit_id: Id, session: SessionDep) -> Response:
     """409 while references are made from the fit."""
     service.delete_fit(session, fit_id)
     return Response(status_code=204)

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, Path, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
@@ -14,6 +14,7 @@ from server.db import SessionDep
 from server.errors import BadInput
 from server.references import service
 from server.references.schemas import (
+    MAX_ID,
     EnvelopeOverrides,
     ReferenceCreate,
     ReferenceList,
@@ -25,6 +26,8 @@ from server.signal.reference import DEFAULT_LOOP_RATE_HZ, MAX_SAMPLE_RATE_HZ
 from server.signal.sampled_displacement import DEFAULT_BANDWIDTH_HZ
 
 router = APIRouter(prefix="/references", tags=["references"])
+
+ReferenceId = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 _SHAPING_FIELDS = tuple(ShapingFields.model_fields)
 _ENVELOPE_FIELDS = tuple(EnvelopeOverrides.model_fields)
@@ -84,6 +87,8 @@ async def upload_reference(request: Request, session: SessionDep) -> ReferenceRe
                 {k: fields[k] for k in _ENVELOPE_FIELDS if k in fields}
             )
             rig_id = int(fields["rig_id"]) if "rig_id" in fields else None
+            if rig_id is not None and not 1 <= rig_id <= MAX_ID:
+                raise BadInput(f"rig_id must be in [1, {MAX_ID}], got {rig_id}")
             bandwidth = float(fields.get("bandwidth_hz", DEFAULT_BANDWIDTH_HZ))
         except ValidationError as exc:
             raise BadInput(_validation_detail(exc)) from None
@@ -115,16 +120,16 @@ async def upload_reference(request: Request, session: SessionDep) -> ReferenceRe
 @router.get("", response_model=ReferenceList)
 def list_references(
     session: SessionDep,
-    fit_id: int | None = None,
+    fit_id: int | None = Query(None, ge=1, le=MAX_ID),
     kind: Literal["fits", "upload"] | None = None,
-    offset: int = Query(0, ge=0),
+    offset: int = Query(0, ge=0, le=MAX_ID),
     limit: int = Query(50, ge=1, le=500),
 ) -> ReferenceList:
     return service.list_references(session, offset=offset, limit=limit, fit_id=fit_id, kind=kind)
 
 
 @router.get("/{reference_id}", response_model=ReferenceRead)
-def read_reference(reference_id: int, session: SessionDep) -> ReferenceRead:
+def read_reference(reference_id: ReferenceId, session: SessionDep) -> ReferenceRead:
     return service.to_read(session, service.get_reference(session, reference_id))
 
 
@@ -136,7 +141,7 @@ def read_reference(reference_id: int, session: SessionDep) -> ReferenceRead:
     },
 )
 def reference_samples(
-    reference_id: int,
+    reference_id: ReferenceId,
     session: SessionDep,
     rate: float = Query(DEFAULT_LOOP_RATE_HZ, gt=0, le=MAX_SAMPLE_RATE_HZ, description="loop rate [Hz]"),
     start: float | None = Query(
@@ -169,7 +174,7 @@ def reference_samples(
 
 
 @router.delete("/{reference_id}", status_code=204)
-def delete_reference(reference_id: int, session: SessionDep) -> Response:
+def delete_reference(reference_id: ReferenceId, session: SessionDep) -> Response:
     """409 while runs or campaign blocks use the reference."""
     service.delete_reference(session, reference_id)
     return Response(status_code=204)

@@ -9,6 +9,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from server.signal.reference import DEFAULT_FADE_S
 
+MAX_ID = 2**63 - 1  # ids and offsets beyond a 64-bit integer name nothing (422, not an overflow)
+
 
 class EnvelopeOverrides(BaseModel):
     """Replace parts of the rig envelope (defaults: the paper's rig, `server.signal.envelope`)."""
@@ -51,13 +53,15 @@ class ReferenceCreate(ShapingFields):
     """
 
     name: str | None = Field(None, max_length=200)
-    front_fit_id: int
-    rear_fit_id: int | None = None
+    front_fit_id: int = Field(ge=1, le=MAX_ID)
+    rear_fit_id: int | None = Field(None, ge=1, le=MAX_ID)
     delay_s: float | None = Field(None, ge=0, le=10.0, description="rear delay [s] (paper: 0.1)")
     speed_m_s: float | None = Field(
         None, gt=0, description="vehicle speed for delay = wheelbase / speed [m/s]"
     )
-    rig_id: int | None = Field(None, description="take the envelope from this rig's geometry and limits")
+    rig_id: int | None = Field(
+        None, ge=1, le=MAX_ID, description="take the envelope from this rig's geometry and limits"
+    )
     envelope: EnvelopeOverrides = Field(default_factory=lambda: EnvelopeOverrides.model_validate({}))
 
 

@@ -329,6 +329,11 @@ class ShapedReference:
         if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_SAMPLE_RATE_HZ):
             raise BadInput(f"rate must be in (0, {MAX_SAMPLE_RATE_HZ:g}] Hz, got {rate_hz!r}")
         last = math.ceil(self.duration_s * rate_hz - 1e-9)
+        horizon = self.duration_s + 1.0  # clamp far-off bounds before scaling them to tick numbers
+        if start_s is not None:
+            start_s = min(max(float(start_s), 0.0), horizon)
+        if end_s is not None:
+            end_s = min(max(float(end_s), -1.0), horizon)
         k0 = 0 if start_s is None else math.ceil(start_s * rate_hz - 1e-9)
         k1 = last if end_s is None else math.floor(end_s * rate_hz + 1e-9)
         k0, k1 = max(k0, 0), min(k1, last)

@@ -74,7 +74,17 @@ def test_npz_samples_match_json_and_ranges_line_up(client):
     fast = client.get(f"/api/references/{rid}/samples", params={"rate": 2000, "end": 1.0}).json()
     assert len(fast["t_s"]) == 2001
     assert client.get(f"/api/references/{rid}/samples", params={"rate": 0}).status_code == 422
-    for bad in ({"start": "nan"}, {"end": "inf"}, {"start": 5.0, "end": 4.0}, {"format": "csv"}):
+    far = client.get(
+        f"/api/references/{rid}/samples", params={"rate": 500, "start": -1e308, "end": 1e308}
+    ).json()
+    assert far["t_s"] == js["t_s"]
+    for bad in (
+        {"start": "nan"},
+        {"end": "inf"},
+        {"start": 5.0, "end": 4.0},
+        {"format": "csv"},
+        {"start": 1e308},
+    ):
         assert client.get(f"/api/references/{rid}/samples", params=bad).status_code == 422, bad
     big = client.get(f"/api/references/{rid}/samples", params={"rate": 100000})
     assert big.status_code == 422 and "start and end" in big.text
