@@ -7,8 +7,9 @@ polishing. Objective: mean relative RMSE (front and rear) over the TRAINING refe
 ISO 8608 class B at 50 km/h (seed 101) and class D at 30 km/h (seed 202), 10 s each, scaled
 like the benchmark (20 mm peak or the velocity limit), each on three TRAINING rigs (default
 imperfections, bike on): the nominal rig (true = nominal, as commissioned) and two mismatched
-ones, bulk modulus x0.8 with valve gain x0.85 and bulk modulus x0.85 with valve gain x1.15
-(gains must hold for a valve gain off either way; neither is the benchmark's x0.7 / x1.2). A run that trips scores 10 + (fraction of the run not done). The benchmark's
+ones spanning the design uncertainty of the valve gain (+/-20 %, issue 4), both with a warm-oil
+bulk modulus x0.85: (x0.85, x0.8) and (x0.85, x1.2). Not the benchmark's references; its
+rig (x0.7, x1.2) is not among them. A run that trips scores 10 + (fraction of the run not done). The benchmark's
 references (Belgian block, class C at 30 km/h) and its mismatch are never used here.
 
     .venv/bin/python benchmarks/tune_controllers.py [--budget 300] [--only adaptive,...] [--json]
@@ -39,7 +40,7 @@ from server.signal.tracking import recording_metrics  # noqa: E402
 
 TRAINING = (("B", 50 / 3.6, 101), ("D", 30 / 3.6, 202))
 TRAINING_S = 10.0
-TRAINING_RIGS = ((1.0, 1.0), (0.8, 0.85), (0.85, 1.15))  # (bulk modulus factor, valve gain factor)
+TRAINING_RIGS = ((1.0, 1.0), (0.85, 0.8), (0.85, 1.2))  # (bulk modulus factor, valve gain factor)
 BUDGET = 600  # closed-loop evaluations per controller (each = 2 references x 3 rigs)
 
 

@@ -4,8 +4,8 @@ Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`
 `differential_evolution` over the log of the listed gains, the same budget of closed-loop
 evaluations per controller (TUNING_BUDGET), minimising the mean relative RMSE over the same
 training references (ISO 8608 class B at 50 km/h seed 101 and class D at 30 km/h seed 202,
-10 s each) on three training rigs (nominal; bulk modulus x0.8 with valve gain x0.85; bulk
-modulus x0.85 with valve gain x1.15), default imperfections and the bike. Never the benchmark's references or its mismatch. Values are the
+10 s each) on three training rigs (nominal; bulk modulus x0.85 with valve gain x0.8 and x1.2,
+the design uncertainty of the valve gain), default imperfections and the bike. Never the benchmark's references or its mismatch. Values are the
 optimiser's output rounded to 3 significant digits (TUNED_ON records the run).
 
 Presets:
@@ -26,12 +26,12 @@ from dataclasses import replace
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
 TUNING_BUDGET = 600  # closed-loop evaluations per controller, each over 2 references x 3 rigs
-TUNED_ON = "benchmarks/tune_controllers.py (budget 600, mass_factor in [0.3, 4]); objectives: pid 0.0273, backstepping 0.0175, adaptive 0.0204, adaptive-extended 0.0380"
+TUNED_ON = "benchmarks/tune_controllers.py (budget 600, mass_factor in [0.3, 4]); objectives: pid 0.0297, backstepping 0.0217, adaptive 0.0183, adaptive-extended 0.0383"
 
 PID = ControllerSpec(
     name="pid",
     kind="pid",
-    pid=PidGains(kp_v_m=5010.0, ki_v_m_s=90.3, kd_v_s_m=8.06, kff_v_s_m=13.6, derivative_cutoff_hz=383.0),
+    pid=PidGains(kp_v_m=4880.0, ki_v_m_s=229.0, kd_v_s_m=7.07, kff_v_s_m=14.4, derivative_cutoff_hz=382.0),
 )
 
 # the paper's structure: differentiator velocity, estimated x2 in the flow term, no extras
@@ -44,12 +44,12 @@ BACKSTEPPING = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=508.0,
-        k2_per_s=646.0,
-        k3_per_s=470.0,
-        observer_hz=107.0,
-        mass_factor=3.91,
-        valve_tau_s=2.76e-3,
+        k1_per_s=504.0,
+        k2_per_s=477.0,
+        k3_per_s=864.0,
+        observer_hz=43.6,
+        mass_factor=3.20,
+        valve_tau_s=1.84e-3,
     ),
 )
 
@@ -58,13 +58,13 @@ ADAPTIVE = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=1420.0,
-        k2_per_s=852.0,
-        k3_per_s=152.0,
-        observer_hz=101.0,
-        mass_factor=2.54,
-        valve_tau_s=1.28e-3,
-        gamma=(0.0294, 0.0, 0.00261),
+        k1_per_s=342.0,
+        k2_per_s=637.0,
+        k3_per_s=867.0,
+        observer_hz=66.1,
+        mass_factor=2.55,
+        valve_tau_s=4.30e-3,
+        gamma=(0.000350, 0.0, 0.217),
     ),
 )
 
@@ -72,16 +72,16 @@ ADAPTIVE_EXTENDED = ControllerSpec(
     name="adaptive-extended",
     kind="backstepping",
     backstepping=BacksteppingGains(
-        k1_per_s=175.0,
-        k2_per_s=324.0,
-        k3_per_s=207.0,
-        gamma=(0.431, 0.0, 0.000457),
+        k1_per_s=241.0,
+        k2_per_s=268.0,
+        k3_per_s=175.0,
+        gamma=(0.245, 0.0, 0.000732),
         observer="eso",
-        observer_hz=124.0,
-        mass_factor=3.07,
+        observer_hz=88.3,
+        mass_factor=3.73,
         load_compensation=True,
-        valve_tau_s=3.47e-3,
-        command_filter_hz=117.0,
+        valve_tau_s=3.51e-3,
+        command_filter_hz=127.0,
         desired_compensation=True,
     ),
 )
