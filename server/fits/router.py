@@ -9,7 +9,7 @@ from fastapi import APIRouter, Path, Query, Response
 from server.db import SessionDep
 from server.fits import service
 from server.fits.schemas import FitCreate, FitList, FitRead
-from server.references.schemas import MAX_ID
+from server.references.schemas import MAX_ID, MAX_OFFSET
 
 router = APIRouter(tags=["fits"])
 
@@ -27,7 +27,7 @@ def list_fits(
     recording_id: Id,
     session: SessionDep,
     channel: str | None = None,
-    offset: int = Query(0, ge=0, le=MAX_ID),
+    offset: int = Query(0, ge=0, le=MAX_OFFSET),
     limit: int = Query(50, ge=1, le=500),
 ) -> FitList:
     return service.list_fits(session, recording_id, offset=offset, limit=limit, channel=channel)

@@ -15,6 +15,7 @@ from server.errors import BadInput
 from server.references import service
 from server.references.schemas import (
     MAX_ID,
+    MAX_OFFSET,
     EnvelopeOverrides,
     ReferenceCreate,
     ReferenceList,
@@ -22,7 +23,7 @@ from server.references.schemas import (
     ReferenceSamplesRead,
     ShapingFields,
 )
-from server.signal.reference import DEFAULT_LOOP_RATE_HZ, MAX_SAMPLE_RATE_HZ
+from server.signal.reference import DEFAULT_LOOP_RATE_HZ, MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ
 from server.signal.sampled_displacement import DEFAULT_BANDWIDTH_HZ
 
 router = APIRouter(prefix="/references", tags=["references"])
@@ -122,7 +123,7 @@ def list_references(
     session: SessionDep,
     fit_id: int | None = Query(None, ge=1, le=MAX_ID),
     kind: Literal["fits", "upload"] | None = None,
-    offset: int = Query(0, ge=0, le=MAX_ID),
+    offset: int = Query(0, ge=0, le=MAX_OFFSET),
     limit: int = Query(50, ge=1, le=500),
 ) -> ReferenceList:
     return service.list_references(session, offset=offset, limit=limit, fit_id=fit_id, kind=kind)
@@ -143,7 +144,9 @@ def read_reference(reference_id: ReferenceId, session: SessionDep) -> ReferenceR
 def reference_samples(
     reference_id: ReferenceId,
     session: SessionDep,
-    rate: float = Query(DEFAULT_LOOP_RATE_HZ, gt=0, le=MAX_SAMPLE_RATE_HZ, description="loop rate [Hz]"),
+    rate: float = Query(
+        DEFAULT_LOOP_RATE_HZ, ge=MIN_SAMPLE_RATE_HZ, le=MAX_SAMPLE_RATE_HZ, description="loop rate [Hz]"
+    ),
     start: float | None = Query(
         None, description="first sample time [s], reference time (0 = fade-in start)"
     ),

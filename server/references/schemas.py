@@ -9,7 +9,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from server.signal.reference import DEFAULT_FADE_S
 
-MAX_ID = 2**63 - 1  # ids and offsets beyond a 64-bit integer name nothing (422, not an overflow)
+MAX_ID = 2**31 - 1  # ids are INTEGER (32-bit on PostgreSQL): larger ones name nothing (422, not an overflow)
+MAX_OFFSET = 2**63 - 1  # list offsets are bound as 64-bit integers
 
 
 class EnvelopeOverrides(BaseModel):

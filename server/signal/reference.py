@@ -40,6 +40,7 @@ ACTUATORS = ("front", "rear")
 DEFAULT_FADE_S = 1.0  # fade-in and fade-out duration [s]
 DEFAULT_CHECK_RATE_HZ = 2000.0  # grid on which limits are checked [Hz]
 DEFAULT_LOOP_RATE_HZ = 1000.0  # sampling rate for workers [Hz] (paper: 1 kHz)
+MIN_SAMPLE_RATE_HZ = 1.0  # slower "loop rates" make no sense for a rig [Hz]
 MAX_SAMPLE_RATE_HZ = 100_000.0
 MAX_DURATION_S = 3600.0  # longest reference [s]; durability campaigns repeat shorter ones
 _CHUNK = 16_384  # evaluation chunk (bounds memory for harmonic sums: chunk x K)
@@ -326,8 +327,10 @@ class ShapedReference:
         """Samples at t_k = k / rate_hz, from start_s (default 0) to end_s (default: the first tick at or
         after D, so the last sample is at mid-stroke at rest). Chunks with the same rate line up exactly.
         """
-        if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_SAMPLE_RATE_HZ):
-            raise BadInput(f"rate must be in (0, {MAX_SAMPLE_RATE_HZ:g}] Hz, got {rate_hz!r}")
+        if not (math.isfinite(rate_hz) and MIN_SAMPLE_RATE_HZ <= rate_hz <= MAX_SAMPLE_RATE_HZ):
+            raise BadInput(
+                f"rate must be in [{MIN_SAMPLE_RATE_HZ:g}, {MAX_SAMPLE_RATE_HZ:g}] Hz, got {rate_hz!r}"
+            )
         last = math.ceil(self.duration_s * rate_hz - 1e-9)
         horizon = self.duration_s + 1.0  # clamp far-off bounds before scaling them to tick numbers
         if start_s is not None:

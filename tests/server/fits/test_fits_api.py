@@ -103,11 +103,11 @@ def test_out_of_range_ids_are_4xx(client):
         "/api/references/{}/samples",
         "/api/recordings/{}/fits",
     ):
-        for value in ("0", "-1", str(2**63), str(2**64)):
+        for value in ("0", "-1", str(2**31), str(2**63), str(2**64)):
             assert client.get(path.format(value)).status_code == 422, (path, value)
     assert client.get("/api/references", params={"offset": 2**63}).status_code == 422
     assert client.get("/api/references", params={"fit_id": 2**63}).status_code == 422
-    r = client.post("/api/references", json={"front_fit_id": 2**63, "delay_s": 0.1})
+    r = client.post("/api/references", json={"front_fit_id": 2**31, "delay_s": 0.1})
     assert r.status_code == 422
     big_offset = client.get("/api/references", params={"offset": 2**62}).json()
     assert big_offset["items"] == []

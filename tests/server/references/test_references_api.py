@@ -73,7 +73,8 @@ def test_npz_samples_match_json_and_ranges_line_up(client):
     # any loop rate
     fast = client.get(f"/api/references/{rid}/samples", params={"rate": 2000, "end": 1.0}).json()
     assert len(fast["t_s"]) == 2001
-    assert client.get(f"/api/references/{rid}/samples", params={"rate": 0}).status_code == 422
+    for rate in (0, 5e-324, 0.5, 2e5):
+        assert client.get(f"/api/references/{rid}/samples", params={"rate": rate}).status_code == 422, rate
     far = client.get(
         f"/api/references/{rid}/samples", params={"rate": 500, "start": -1e308, "end": 1e308}
     ).json()
