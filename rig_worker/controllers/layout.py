@@ -28,6 +28,7 @@ PID_KI = 3  # [V/(m s)]
 PID_KD = 4  # [V s/m]
 PID_KFF = 5  # velocity feed-forward [V s/m]
 PID_WD = 6  # derivative filter cut-off [rad/s]
+PID_ALPHA = 7  # per-tick gain of that filter, 1 - exp(-w dt) (set by ControllerSpec.build)
 PIDS_INTEG = 8  # integral of e [m s]
 PIDS_EPREV = 9  # previous error [m]
 PIDS_ED = 10  # filtered error derivative [m/s]

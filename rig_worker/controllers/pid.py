@@ -15,11 +15,11 @@ from rig_worker.controllers.layout import (
     CS_INIT,
     CS_THETA,
     CS_U_PREV,
+    PID_ALPHA,
     PID_KD,
     PID_KFF,
     PID_KI,
     PID_KP,
-    PID_WD,
     PIDS_ED,
     PIDS_EPREV,
     PIDS_INTEG,
@@ -38,7 +38,7 @@ def _pid_step(p: np.ndarray, s: np.ndarray, ref: np.ndarray, meas: np.ndarray) -
         s[PIDS_INTEG] = 0.0
         for j in range(3):
             s[CS_THETA + j] = 1.0
-    alpha = 1.0 - np.exp(-p[PID_WD] * dt)
+    alpha = p[PID_ALPHA]
     s[PIDS_ED] += alpha * ((e - s[PIDS_EPREV]) / dt - s[PIDS_ED])
     s[PIDS_EPREV] = e
     umax = p[CP_UMAX]

@@ -104,6 +104,7 @@ class ControllerSpec:
             params[:, L.PID_KD] = pg.kd_v_s_m
             params[:, L.PID_KFF] = pg.kff_v_s_m
             params[:, L.PID_WD] = 2 * np.pi * pg.derivative_cutoff_hz
+            params[:, L.PID_ALPHA] = 1.0 - np.exp(-2 * np.pi * pg.derivative_cutoff_hz * dt_s)
             params[:, L.CP_LEAD] = pg.reference_lead_s
             return L.KIND_PID, params, state
         if self.kind != "backstepping":

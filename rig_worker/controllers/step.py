@@ -33,9 +33,12 @@ def _lead(ref: np.ndarray, tau: float, out: np.ndarray) -> None:
 def controller_step(
     kind: int, params: np.ndarray, state: np.ndarray, ref: np.ndarray, meas: np.ndarray, u: np.ndarray
 ) -> None:
-    r = np.empty(4)
     for i in range(2):
-        _lead(ref[i], params[i, CP_LEAD], r)
+        if params[i, CP_LEAD] != 0.0:
+            r = np.empty(4)
+            _lead(ref[i], params[i, CP_LEAD], r)
+        else:
+            r = ref[i]
         if kind == KIND_PID:
             u[i] = _pid_step(params[i], state[i], r, meas[i])
         elif kind == KIND_BACKSTEPPING:

@@ -25,12 +25,20 @@ def _quantise(value: float, lsb: float) -> float:
 
 
 @njit(cache=True)
-def _measure(
-    y: np.ndarray, p: np.ndarray, dt: float, pfilt: np.ndarray, noise: np.ndarray, meas: np.ndarray
-) -> None:
-    """Sample the sensors: meas (2, 3) = x [m], p_A [Pa], p_B [Pa]; pfilt (2, 2) transducer states."""
+def _pressure_alpha(p: np.ndarray, dt: float) -> float:
+    """Per-tick gain of the transducer's first-order lag (1: no lag)."""
     tau = p[P_PTAU]
-    alpha = 1.0 if tau <= 0.0 else 1.0 - np.exp(-dt / tau)
+    return 1.0 if tau <= 0.0 else 1.0 - np.exp(-dt / tau)
+
+
+@njit(cache=True)
+def _measure(
+    y: np.ndarray, p: np.ndarray, alpha: float, pfilt: np.ndarray, noise: np.ndarray, meas: np.ndarray
+) -> None:
+    """Sample the sensors: meas (2, 3) = x [m], p_A [Pa], p_B [Pa]; pfilt (2, 2) transducer states.
+
+    alpha = `_pressure_alpha(p, dt)`, computed once per run.
+    """
     for i in range(2):
         o = 6 * i
         meas[i, 0] = _quantise(y[o + Y_X] + p[P_XN] * noise[i], p[P_XQ])

@@ -15,7 +15,7 @@ from rig_worker.controllers.layout import CS_THETA
 from rig_worker.controllers.step import controller_step
 from rig_worker.plant.model import Y_X, _rk4_tick
 from rig_worker.plant.params import P_DELAY
-from rig_worker.plant.sensors import _measure, _output
+from rig_worker.plant.sensors import _measure, _output, _pressure_alpha
 from rig_worker.safety.runtime import (
     MODE_FADED,
     MODE_NULLED,
@@ -71,12 +71,13 @@ def _closed_loop_kernel(
     ytmp = np.zeros(y.shape[0])
     noise_k = np.empty(noise.shape[1])
     delay = int(plant[P_DELAY])
+    alpha = _pressure_alpha(plant, dt)
     for n in range(n_ticks):
         kk = k0 + n
         t = t_s[kk]
         for j in range(noise.shape[1]):
             noise_k[j] = noise[n, j]
-        _measure(y, plant, dt, pfilt, noise_k, meas)
+        _measure(y, plant, alpha, pfilt, noise_k, meas)
         for i in range(2):
             for j in range(4):
                 ref[i, j] = reference[kk, i, j]
