@@ -75,7 +75,11 @@ def seed(client: Any, index: int) -> Seeds:
 
     r = client.post(
         "/api/campaigns",
-        json={"name": f"fuzz {index}", "rig_id": rig_id, "blocks": [{"reference_id": reference_id, "repetitions": 2}]},
+        json={
+            "name": f"fuzz {index}",
+            "rig_id": rig_id,
+            "blocks": [{"reference_id": reference_id, "repetitions": 2}],
+        },
     )
     assert r.status_code == 201, r.text
     return Seeds(
@@ -91,4 +95,3 @@ def seed(client: Any, index: int) -> Seeds:
         queued_run_id=int(queued["id"]),
         campaign_id=int(r.json()["id"]),
     )
-

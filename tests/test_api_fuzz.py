@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -19,14 +20,15 @@ import hypothesis.strategies as st
 import pytest
 import schemathesis
 from fastapi.testclient import TestClient
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, Phase, settings
 from schemathesis.checks import not_a_server_error
 from schemathesis.generation import GenerationMode
 
 from server.main import create_app
 from tests.api_fuzz_seed import Seeds, seed
 
-MAX_EXAMPLES = 25  # per operation and generation mode
+# Generated requests per operation (plus schemathesis' coverage cases); ROADLAB_FUZZ_EXAMPLES=500 for a deep run.
+MAX_EXAMPLES = int(os.environ.get("ROADLAB_FUZZ_EXAMPLES", "25"))
 
 APP = create_app()
 
@@ -45,7 +47,9 @@ def _without_lifespan(app: Any) -> Callable[..., Any]:
 
 schema = schemathesis.openapi.from_asgi("/openapi.json", _without_lifespan(APP))
 schema.config.generation.update(
-    modes=[GenerationMode.POSITIVE, GenerationMode.NEGATIVE], max_examples=MAX_EXAMPLES, deterministic=True
+    modes=[GenerationMode.POSITIVE, GenerationMode.NEGATIVE],
+    max_examples=MAX_EXAMPLES,
+    deterministic=True,
 )
 
 # The objects that exist for the operation under test (set by the `seeds` fixture, read by the hooks).
@@ -168,8 +172,15 @@ def seeds(fuzz_client: TestClient, request: pytest.FixtureRequest) -> Iterator[S
     max_examples=MAX_EXAMPLES,
     derandomize=True,
     deadline=None,
+    # No shrinking, so a failing operation costs no more than a passing one; the failing request is
+    # reported as found, with its curl line.
+    phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target],
     database=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.filter_too_much],
+    suppress_health_check=[
+        HealthCheck.function_scoped_fixture,
+        HealthCheck.too_slow,
+        HealthCheck.filter_too_much,
+    ],
 )
 def test_no_operation_answers_5xx(case: Any, seeds: Seeds) -> None:
     case.call_and_validate(checks=[not_a_server_error])
@@ -177,7 +188,16 @@ def test_no_operation_answers_5xx(case: Any, seeds: Seeds) -> None:
 
 # --- Hand-written hostile requests (both backends via the `client` fixture) -------------------------
 
-HUGE_IDS = ("99999999999999999999", str(2**31), str(2**63 - 1), str(2**63), str(2**64), "-1", "0", str(-(2**63) - 1))
+HUGE_IDS = (
+    "99999999999999999999",
+    str(2**31),
+    str(2**63 - 1),
+    str(2**63),
+    str(2**64),
+    "-1",
+    "0",
+    str(-(2**63) - 1),
+)
 LIST_PATHS = ("/api/recordings", "/api/references", "/api/rigs", "/api/runs", "/api/campaigns")
 JSON_POSTS = ("/api/rigs", "/api/runs", "/api/references", "/api/campaigns", "/api/workers/register")
 MULTIPART_POSTS = ("/api/recordings", "/api/references/upload")
@@ -253,7 +273,9 @@ def test_huge_and_negative_path_ids_are_4xx(client: TestClient) -> None:
             what = f"{method} {path}"
             if template.endswith("/result"):
                 meta = json.dumps({"lease_token": "x", "status": "completed"})
-                probe.client_error(what, method, path, data={"meta": meta}, files={"recording": ("r.npz", b"x")})
+                probe.client_error(
+                    what, method, path, data={"meta": meta}, files={"recording": ("r.npz", b"x")}
+                )
             elif template.endswith(("/start", "/heartbeat")):
                 probe.client_error(what, method, path, json={"lease_token": "x"})
             else:
@@ -269,7 +291,13 @@ def test_pagination_bounds(client: TestClient) -> None:
             status, _ = probe.send(f"GET {path} {params}", "GET", path, params=params)
             if status != 422:
                 probe.problems.append(f"GET {path} {params}: expected 422, got {status}")
-        for params in ({"limit": 10**9}, {"limit": 10**30}, {"offset": 10**9}, {"offset": 2**63}, {"offset": 10**30}):
+        for params in (
+            {"limit": 10**9},
+            {"limit": 10**30},
+            {"offset": 10**9},
+            {"offset": 2**63},
+            {"offset": 10**30},
+        ):
             status, body = probe.send(f"GET {path} {params}", "GET", path, params=params)
             if status == 200:
                 if len(body["items"]) > 1000 or ("offset" in params and body["items"]):
@@ -305,7 +333,9 @@ def test_deeply_nested_json_is_4xx(client: TestClient) -> None:
                 content=body.encode(),
                 headers={"content-type": "application/json"},
             )
-    probe.client_error("rig with 200-deep plant", "POST", "/api/rigs", json={"name": "n", "plant": _nest(200)})
+    probe.client_error(
+        "rig with 200-deep plant", "POST", "/api/rigs", json={"name": "n", "plant": _nest(200)}
+    )
     probe.check()
 
 
@@ -321,15 +351,30 @@ def test_wrong_content_types_are_4xx(client: TestClient) -> None:
     probe = _Probe(client)
     good_rig = json.dumps({"name": "ct", "kind": "sim"}).encode()
     for path in JSON_POSTS:
-        for ctype in ("text/plain", "application/xml", "application/x-www-form-urlencoded", "multipart/form-data"):
-            probe.client_error(f"POST {path} as {ctype}", "POST", path, content=good_rig, headers={"content-type": ctype})
+        for ctype in (
+            "text/plain",
+            "application/xml",
+            "application/x-www-form-urlencoded",
+            "multipart/form-data",
+        ):
+            probe.client_error(
+                f"POST {path} as {ctype}", "POST", path, content=good_rig, headers={"content-type": ctype}
+            )
         probe.client_error(f"POST {path} multipart", "POST", path, files={"file": ("a.json", good_rig)})
         probe.client_error(f"POST {path} empty", "POST", path)
     for path in MULTIPART_POSTS + ("/api/runs/1/result",):
         probe.client_error(f"POST {path} JSON", "POST", path, json={"file": "abc", "lease_token": "x"})
-        for ctype in ("multipart/form-data", "multipart/form-data; boundary=", "multipart/form-data; boundary=zz"):
+        for ctype in (
+            "multipart/form-data",
+            "multipart/form-data; boundary=",
+            "multipart/form-data; boundary=zz",
+        ):
             probe.client_error(
-                f"POST {path} broken {ctype}", "POST", path, content=b"--zz\r\ngarbage", headers={"content-type": ctype}
+                f"POST {path} broken {ctype}",
+                "POST",
+                path,
+                content=b"--zz\r\ngarbage",
+                headers={"content-type": ctype},
             )
         probe.client_error(
             f"POST {path} bare CSV", "POST", path, content=b"t,x\n0,1\n", headers={"content-type": "text/csv"}
@@ -355,29 +400,114 @@ def test_non_utf8_bodies_are_4xx(client: TestClient) -> None:
         (b'form-data; name="name"', b"caf\xe9 \xff"),
         (b'form-data; name="file"; filename="r\xe9\xff.csv"', csv),
     ]
-    body = b"".join(
-        b"--" + boundary + b"\r\nContent-Disposition: " + disp + b"\r\n\r\n" + payload + b"\r\n" for disp, payload in parts
-    ) + b"--" + boundary + b"--\r\n"
+    body = (
+        b"".join(
+            b"--" + boundary + b"\r\nContent-Disposition: " + disp + b"\r\n\r\n" + payload + b"\r\n"
+            for disp, payload in parts
+        )
+        + b"--"
+        + boundary
+        + b"--\r\n"
+    )
     headers = {"content-type": "multipart/form-data; boundary=fuzzboundary"}
     for path in MULTIPART_POSTS:
         probe.send(f"POST {path} non-UTF-8 fields", "POST", path, content=body, headers=headers)
     latin1 = "t [s],h\xf6he [m]\n0,1\n0.001,2\n0.002,1\n".encode("latin-1")
-    probe.send("POST /api/recordings latin-1 CSV", "POST", "/api/recordings", files={"file": ("latin1.csv", latin1)})
+    probe.send(
+        "POST /api/recordings latin-1 CSV", "POST", "/api/recordings", files={"file": ("latin1.csv", latin1)}
+    )
     probe.check()
 
 
 def test_huge_query_numbers_are_4xx(client: TestClient) -> None:
     """Sampling knobs far beyond their range (points, rates, windows) are refused, not allocated."""
+    from tests.server.fits.recording_helpers import create_fit, upload_recording
+
+    fit_id = create_fit(client, upload_recording(client))["id"]
+    r = client.post("/api/references", json={"front_fit_id": fit_id, "delay_s": 0.1, "scale_to_fit": True})
+    assert r.status_code == 201 and r.json()["id"] == 1, r.text
     probe = _Probe(client)
     cases = [
         ("/api/recordings/1/channels/az_front/samples", {"max_points": 10**9}),
         ("/api/recordings/1/channels/az_front/samples", {"start": "nan"}),
         ("/api/recordings/1/channels/az_front/samples", {"start": 1e308, "end": "inf"}),
+        ("/api/recordings/1/channels/az_front/samples", {"end": 1e308}),
+        ("/api/recordings/1/channels/az_front/samples", {"start": "-inf"}),
         ("/api/references/1/samples", {"rate": 1e12}),
+        ("/api/references/1/samples", {"rate": 5e-324}),
+        ("/api/references/1/samples", {"rate": 5e-324, "start": 0, "end": 0, "format": "json"}),
         ("/api/references/1/samples", {"rate": "nan"}),
         ("/api/references/1/samples", {"start": "-inf", "end": "inf"}),
         ("/api/fits/1", {"max_points": 10**9}),
     ]
     for path, params in cases:
         probe.client_error(f"GET {path} {params}", "GET", path, params=params)
+    probe.check()
+
+
+def test_huge_ids_in_query_and_body_are_4xx(client: TestClient) -> None:
+    """Ids beyond 64 (PostgreSQL: 32) bits in query filters and in JSON bodies name nothing: 4xx."""
+    from tests.server.fits.recording_helpers import create_fit, upload_recording
+
+    fit_id = create_fit(client, upload_recording(client))["id"]
+    probe = _Probe(client)
+    for huge in (2**31, 2**63, 10**20):
+        for path, name in (
+            ("/api/runs", "campaign_id"),
+            ("/api/runs", "rig_id"),
+            ("/api/references", "fit_id"),
+            ("/api/campaigns", "rig_id"),
+        ):
+            status, page = probe.send(f"GET {path}?{name}={huge}", "GET", path, params={name: huge})
+            if status < 500 and not (status == 422 or (status == 200 and page["items"] == [])):
+                probe.problems.append(
+                    f"GET {path}?{name}={huge}: expected 422 or an empty page, got {status}"
+                )
+        bodies = [
+            ("/api/runs", {"rig_id": huge, "reference_id": 1}),
+            ("/api/runs", {"rig_id": 1, "reference_id": huge}),
+            ("/api/references", {"front_fit_id": huge}),
+            ("/api/references", {"front_fit_id": fit_id, "rear_fit_id": huge}),
+            ("/api/references", {"front_fit_id": fit_id, "rig_id": huge}),
+            (
+                "/api/campaigns",
+                {"name": "c", "rig_id": huge, "blocks": [{"reference_id": 1, "repetitions": 1}]},
+            ),
+            (
+                "/api/campaigns",
+                {"name": "c", "rig_id": 1, "blocks": [{"reference_id": huge, "repetitions": 1}]},
+            ),
+            ("/api/recordings/1/fits", {"channel": "az_front", "k": huge}),
+        ]
+        for path, body in bodies:
+            probe.client_error(f"POST {path} {body}", "POST", path, json=body)
+    probe.check()
+
+
+def test_non_ascii_lease_token_is_409(client: TestClient) -> None:
+    """A lease token that is not ASCII cannot be the run's token: a fenced 409, not a compare_digest TypeError."""
+    seeds = seed(client, 0)
+    probe = _Probe(client)
+    for token in ("\u00e9", "\u0000", "\U0001f600" * 8, seeds.lease_token[:-1] + "\u00e9"):
+        for action in ("start", "heartbeat"):
+            path = f"/api/runs/{seeds.leased_run_id}/{action}"
+            status, _ = probe.send(f"POST {path} token {token!r}", "POST", path, json={"lease_token": token})
+            if status < 500 and status not in (409, 422):
+                probe.problems.append(f"POST {path} token {token!r}: expected 409/422, got {status}")
+        meta = json.dumps({"lease_token": token, "status": "completed"})
+        path = f"/api/runs/{seeds.leased_run_id}/result"
+        probe.client_error(
+            f"POST {path} token {token!r}",
+            "POST",
+            path,
+            data={"meta": meta},
+            files={"recording": ("r.npz", b"x")},
+        )
+    # the real token still works afterwards: nothing above consumed the lease
+    assert (
+        client.post(
+            f"/api/runs/{seeds.leased_run_id}/heartbeat", json={"lease_token": seeds.lease_token}
+        ).status_code
+        == 200
+    )
     probe.check()
