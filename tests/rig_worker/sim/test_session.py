@@ -99,3 +99,17 @@ def test_bad_references_are_refused() -> None:
     bad_t["t_s"] = ref.t_s**1.01
     with pytest.raises(ValueError, match="uniformly"):
         SimulatedRigSession(SimpleNamespace(**bad_t), PlantParams(), preset("pid"))
+
+
+def test_non_finite_command_is_reported_unstable_not_nan() -> None:
+    ref = multisine(duration_s=0.5)
+    s = SimulatedRigSession(ref, PlantParams(), preset("pid"))
+    s._kind = 99  # an unknown kind makes controller_step return NaN: the loop must stop cleanly
+    while not s.finished:
+        s.advance(100)
+    res = s.result()
+    assert res.status == "unstable" and "unstable" in (res.reason or "")
+    assert res.ticks_done == 1
+    assert res.trips[0]["name"] == "command_invalid"
+    np.testing.assert_array_equal(res.recording.u_v[-1], 0.0)
+    json.dumps(result_report(res), allow_nan=False)
