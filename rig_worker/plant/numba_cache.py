@@ -1,0 +1,49 @@
+"""Keeps numba's on-disk cache of the compiled loop honest when a module it calls into changes.
+
+numba's `cache=True` keys a cached function on its OWN source file only. The closed-loop
+kernel inlines code from the safety runtime, the controllers, the plant and their index
+constants; after an edit to, say, `rig_worker/safety/runtime.py` the cached kernel would keep
+running the old supervisor. `invalidate_if_sources_changed()` fingerprints every source file
+the compiled loop depends on and, when the fingerprint differs from the one recorded next to
+the cache, deletes the cached machine code of the loop's packages (plant, controllers, sim) so
+numba recompiles them. Called from `rig_worker/plant/__init__.py` and
+`rig_worker/controllers/__init__.py`, i.e. before any of their compiled functions (or the
+kernel, which imports both) can have loaded a cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parent.parent  # rig_worker/
+_SOURCES = ("plant", "controllers", "sim", "safety")  # packages whose source the loop compiles in
+_CACHED = ("plant", "controllers", "sim")  # packages whose cache entries hold callers across files
+_STAMP = _ROOT / "plant" / "__pycache__" / "compiled-loop-sources.sha256"
+
+
+def sources_fingerprint() -> str:
+    """SHA-256 over the names and contents of the loop's source files."""
+    h = hashlib.sha256()
+    for pkg in _SOURCES:
+        for path in sorted((_ROOT / pkg).glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def invalidate_if_sources_changed() -> bool:
+    """Delete stale numba cache files of the loop's packages; True if it did."""
+    try:
+        current = sources_fingerprint()
+        recorded = _STAMP.read_text().strip() if _STAMP.is_file() else ""
+        if recorded == current:
+            return False
+        for pkg in _CACHED:
+            for f in (_ROOT / pkg / "__pycache__").glob("*.nb[ic]"):
+                f.unlink(missing_ok=True)
+        _STAMP.parent.mkdir(parents=True, exist_ok=True)
+        _STAMP.write_text(current + "\n")
+        return True
+    except OSError:  # read-only install: numba falls back to compiling in memory anyway
+        return False
