@@ -12,7 +12,9 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import uuid
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -122,16 +124,37 @@ def flatmap_body(context: Any, body: Any) -> st.SearchStrategy:
     )
 
 
+@contextmanager
+def _fuzz_database(data_dir: Path) -> Iterator[str]:
+    """An empty database URL: SQLite by default, a fresh PostgreSQL schema with ROADLAB_FUZZ_BACKEND=postgres."""
+    if os.environ.get("ROADLAB_FUZZ_BACKEND", "sqlite") != "postgres":
+        yield f"sqlite:///{data_dir / 'fuzz.sqlite3'}"
+        return
+    import psycopg
+
+    from tests.conftest import POSTGRES_ADMIN_URL
+
+    schema_name = f"fuzz_{uuid.uuid4().hex[:12]}"
+    admin = POSTGRES_ADMIN_URL.replace("+psycopg", "")
+    with psycopg.connect(admin, autocommit=True) as conn:
+        conn.execute(f'CREATE SCHEMA "{schema_name}"')
+    try:
+        sep = "&" if "?" in POSTGRES_ADMIN_URL else "?"
+        yield f"{POSTGRES_ADMIN_URL}{sep}options=-csearch_path%3D{schema_name}"
+    finally:
+        with psycopg.connect(admin, autocommit=True) as conn:
+            conn.execute(f'DROP SCHEMA "{schema_name}" CASCADE')
+
+
 @pytest.fixture(scope="module")
 def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    """One migrated SQLite database for the module; the app's lifespan (run reaper) runs throughout."""
+    """One migrated database for the module; the app's lifespan (run reaper) runs throughout."""
     from server.config import get_settings
     from server.db import engine_for
     from server.migrate import upgrade
 
     data_dir: Path = tmp_path_factory.mktemp("api-fuzz")
-    url = f"sqlite:///{data_dir / 'fuzz.sqlite3'}"
-    with pytest.MonkeyPatch.context() as mp:
+    with _fuzz_database(data_dir) as url, pytest.MonkeyPatch.context() as mp:
         mp.setenv("ROADLAB_DATABASE_URL", url)
         mp.setenv("ROADLAB_DATA_DIR", str(data_dir))
         mp.setenv("ROADLAB_DEMO_DATA", "false")
@@ -139,7 +162,7 @@ def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient
         upgrade(url)
         with TestClient(APP) as client:
             yield client
-        engine_for(url).dispose()
+        engine_for(get_settings().resolved_database_url).dispose()
     get_settings.cache_clear()
 
 
@@ -481,6 +504,9 @@ def test_huge_ids_in_query_and_body_are_4xx(client: TestClient) -> None:
         ]
         for path, body in bodies:
             probe.client_error(f"POST {path} {body}", "POST", path, json=body)
+        # a worker's pid is information only: storing it (or refusing it) is fine, an overflow 500 is not
+        register = {"rig_name": f"pid-{huge}", "rig_kind": "sim", "pid": huge}
+        probe.send(f"POST /api/workers/register {register}", "POST", "/api/workers/register", json=register)
     probe.check()
 
 
@@ -510,4 +536,38 @@ def test_non_ascii_lease_token_is_409(client: TestClient) -> None:
         ).status_code
         == 200
     )
+    probe.check()
+
+
+def test_nul_bytes_in_text_are_not_5xx(client: TestClient) -> None:
+    """NUL in a text field or text filter never gives a 5xx (PostgreSQL cannot store or compare it; SQLite can)."""
+    seeds = seed(client, 0)
+    nul = "a\x00b"
+    probe = _Probe(client)
+    block = [{"reference_id": seeds.reference_id, "repetitions": 1}]
+    writes = [
+        ("POST", "/api/rigs", {"name": nul}),
+        ("POST", "/api/rigs", {"name": "nul-description", "description": nul}),
+        ("POST", "/api/rigs", {"name": "nul-link", "kind": "udp", "link_address": nul}),
+        ("PATCH", f"/api/rigs/{seeds.rig_id}", {"description": nul}),
+        ("PATCH", f"/api/recordings/{seeds.recording_id}", {"name": nul}),
+        ("PATCH", f"/api/recordings/{seeds.recording_id}", {"tags": [nul]}),
+        ("POST", "/api/references", {"front_fit_id": seeds.fit_id, "name": nul, "scale_to_fit": True}),
+        ("POST", "/api/campaigns", {"name": nul, "rig_id": seeds.rig_id, "blocks": block}),
+        ("POST", f"/api/campaigns/{seeds.campaign_id}/pause", {"reason": nul}),
+        ("POST", "/api/workers/register", {"rig_name": nul, "rig_kind": "sim"}),
+        ("POST", "/api/workers/register", {"rig_name": "nul-host", "rig_kind": "sim", "hostname": nul}),
+        ("POST", f"/api/recordings/{seeds.recording_id}/fits", {"channel": nul}),
+    ]
+    for method, path, body in writes:  # a 2xx is fine too where the server strips NUL; a 5xx is the bug
+        probe.send(f"{method} {path} {body}", method, path, json=body)
+    reads = [
+        ("/api/recordings", {"tag": nul}),
+        ("/api/recordings", {"surface": nul}),
+        (f"/api/recordings/{seeds.recording_id}/fits", {"channel": nul}),
+        (f"/api/recordings/{seeds.recording_id}/channels/a%00b/samples", {}),
+        (f"/api/recordings/{seeds.recording_id}/export", {"channels": nul}),
+    ]
+    for path, params in reads:
+        probe.send(f"GET {path} {params}", "GET", path, params=params)
     probe.check()
