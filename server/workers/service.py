@@ -140,7 +140,10 @@ def fenced_run(session: Session, run_id: int, lease_token: str, now: datetime) -
 
 def check_lease(run: Run, lease_token: str, now: datetime) -> None:
     run_id = run.id
-    if run.lease_token is None or not secrets.compare_digest(run.lease_token, lease_token):
+    # compare bytes: compare_digest refuses non-ASCII str, and a token is client input
+    if run.lease_token is None or not secrets.compare_digest(
+        run.lease_token.encode(), lease_token.encode("utf-8", "surrogatepass")
+    ):
         raise LeaseLost(f"run {run_id}: lease token does not match the run's current lease")
     if run.state not in ACTIVE_STATES:
         why = f" ({run.terminal_reason})" if run.terminal_reason else ""
