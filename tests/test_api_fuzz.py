@@ -9,16 +9,21 @@ nested JSON, wrong content types, non-UTF-8 bodies, huge path ids, bad paginatio
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import itertools
 import json
 import os
 import uuid
+import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import hypothesis.strategies as st
+import numpy as np
 import pytest
 import schemathesis
 from fastapi.testclient import TestClient
@@ -570,4 +575,104 @@ def test_nul_bytes_in_text_are_not_5xx(client: TestClient) -> None:
     ]
     for path, params in reads:
         probe.send(f"GET {path} {params}", "GET", path, params=params)
+    probe.check()
+
+
+def _npz(arrays: dict[str, Any]) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def _hostile_recordings() -> dict[str, bytes]:
+    """Run-result uploads a broken or malicious worker could send, by name."""
+    from tests.server.runs.lab import make_recording
+
+    good = make_recording(n=200)
+    base: dict[str, Any] = {f.name: getattr(good, f.name) for f in fields(good) if f.name != "theta_names"}
+    base["theta_names"] = np.array(good.theta_names, dtype=str)
+
+    def variant(**changes: Any) -> bytes:
+        return _npz({**base, **changes})
+
+    return {
+        "scalar t_s": variant(t_s=np.float64(1.0)),
+        "0-d theta_names": variant(theta_names=np.array("f1")),
+        "3-d x_m": variant(x_m=np.zeros((200, 2, 5))),
+        "t_s of strings": variant(t_s=np.array(["a"] * 200)),
+        "8 TB header": _claimed_npz(base),
+        "not a zip": b"PK\x03\x04" + b"\x00" * 64,
+    }
+
+
+def _claimed_npz(base: dict[str, Any]) -> bytes:
+    """An uncompressed npz whose t_s header promises 10**12 float64 samples (8 TB) but holds 64 bytes."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as archive:
+        for name, value in base.items():
+            if name != "t_s":
+                member = io.BytesIO()
+                np.save(member, value)
+                archive.writestr(f"{name}.npy", member.getvalue())
+        header = io.BytesIO()
+        np.lib.format.write_array_header_1_0(
+            header, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)}
+        )
+        archive.writestr("t_s.npy", header.getvalue() + b"\x00" * 64)
+    return buf.getvalue()
+
+
+def test_hostile_run_recordings_are_4xx(client: TestClient) -> None:
+    """Malformed result uploads (bad shapes, 0-d arrays, a header promising 8 TB) are a 422, and the lease survives."""
+    seeds = seed(client, 0)
+    probe = _Probe(client)
+    path = f"/api/runs/{seeds.leased_run_id}/result"
+    meta = json.dumps(
+        {"lease_token": seeds.lease_token, "status": "completed", "reason": None, "safety_events": []}
+    )
+    for name, data in _hostile_recordings().items():
+        files = {"recording": ("r.npz", data, "application/octet-stream")}
+        probe.client_error(f"POST {path} recording: {name}", "POST", path, data={"meta": meta}, files=files)
+    status, _ = probe.send(
+        "heartbeat after the refused uploads",
+        "POST",
+        path.replace("/result", "/heartbeat"),
+        json={"lease_token": seeds.lease_token},
+    )
+    if status != 200:
+        probe.problems.append(f"the lease did not survive refused uploads: heartbeat {status}")
+    probe.check()
+
+
+def test_reads_of_odd_accepted_recordings_are_not_5xx(client: TestClient) -> None:
+    """Whatever result the server accepts, its report and channel export answer without a 5xx (whole body)."""
+    from tests.server.runs.lab import make_recording
+
+    good = make_recording(n=200)
+    odd = {
+        "decreasing t_s": dataclasses.replace(good, t_s=-good.t_s),
+        "constant t_s": dataclasses.replace(good, t_s=np.zeros(200)),
+        "NaN positions": dataclasses.replace(good, x_m=np.full((200, 2), np.nan)),
+        "one tick": make_recording(n=1),
+    }
+    probe = _Probe(client)
+    for index, (name, recording) in enumerate(odd.items()):
+        seeds = seed(client, index)
+        meta = json.dumps(
+            {"lease_token": seeds.lease_token, "status": "completed", "reason": None, "safety_events": []}
+        )
+        files = {"recording": ("r.npz", recording.to_npz_bytes(), "application/octet-stream")}
+        status, _ = probe.send(
+            f"upload {name}",
+            "POST",
+            f"/api/runs/{seeds.leased_run_id}/result",
+            data={"meta": meta},
+            files=files,
+        )
+        if status != 200:
+            continue  # refused: fine
+        for read in ("report", "channels", "channels?format=csv"):
+            probe.send(
+                f"GET /api/runs/{{id}}/{read} after {name}", "GET", f"/api/runs/{seeds.leased_run_id}/{read}"
+            )
     probe.check()
