@@ -1,16 +1,27 @@
-"""Tune every controller preset by the same method and budget; print the tuned gains (table, or --json).
+"""Tune every controller preset by the same robust method and budget; print the tuned gains (table, or --json).
 
 Method (identical for each controller): scipy.optimize.differential_evolution over the
 listed gains (log scale where a gain spans decades), population sized so that every
 controller gets about the same number of closed-loop evaluations (BUDGET), seed 0, no
-polishing. Objective: mean relative RMSE (front and rear) over the TRAINING references,
-ISO 8608 class B at 50 km/h (seed 101) and class D at 30 km/h (seed 202), 10 s each, scaled
-like the benchmark (20 mm peak or the velocity limit), each on three TRAINING rigs (default
-imperfections, bike on): the nominal rig (true = nominal, as commissioned) and two mismatched
-ones spanning the design uncertainty of the valve gain (+/-20 %, issue 4), both with a warm-oil
-bulk modulus x0.85: (x0.85, x0.8) and (x0.85, x1.2). Not the benchmark's references; its
-rig (x0.7, x1.2) is not among them. A run that trips scores 10 + (fraction of the run not done). The benchmark's
-references (Belgian block, class C at 30 km/h) and its mismatch are never used here.
+polishing.
+
+Robust objective (identical for each controller; a lab tunes with margin): every TRAINING
+reference, ISO 8608 class B at 50 km/h (seed 101) and class D at 30 km/h (seed 202), 5 s each,
+scaled like the benchmark (20 mm peak or the velocity limit), runs on every TRAINING rig, a
+3 x 2 grid of true-vs-nominal factors, bulk modulus {x0.6, x0.8, x1.0} x valve gain {x0.8,
+x1.25} (default imperfections, bike on). The grid spans the region bulk x0.6..x1.0, valve
+x0.8..x1.25 (warm, aerated oil; the valve gain's design uncertainty); the benchmark's rig
+(x0.7, x1.2) lies inside it but is not one of its points. Per case the cost is
+
+    c = relative RMSE (mean of front and rear)
+        + U_WEIGHT * max over actuators of max(0, u_rms / u_ff - U_RATIO)
+
+where u_ff = rms(v_ref) (-f1) / (f3 sqrt(P_s)) is the command a perfect velocity feed-forward
+would need on that (true) rig: a loop whose command is U_RATIO times that is limit-cycling or
+fighting noise, not tracking. A run that trips (supervisor) or goes unstable costs
+10 + (fraction of the run not done). The objective is the mean plus the worst case:
+J = (mean_cases(c) + max_cases(c)) / 2. The benchmark's references (Belgian block, class C at
+30 km/h) are never used here.
 
     .venv/bin/python benchmarks/tune_controllers.py [--budget 300] [--only adaptive,...] [--json]
 """
@@ -39,9 +50,12 @@ from rig_worker.sim.session import simulate  # noqa: E402
 from server.signal.tracking import recording_metrics  # noqa: E402
 
 TRAINING = (("B", 50 / 3.6, 101), ("D", 30 / 3.6, 202))
-TRAINING_S = 10.0
-TRAINING_RIGS = ((1.0, 1.0), (0.85, 0.8), (0.85, 1.2))  # (bulk modulus factor, valve gain factor)
-BUDGET = 600  # closed-loop evaluations per controller (each = 2 references x 3 rigs)
+TRAINING_S = 5.0
+# (bulk modulus factor, valve gain factor): a grid over the region, not the benchmark's point
+TRAINING_RIGS = tuple((b, g) for b in (0.6, 0.8, 1.0) for g in (0.8, 1.25))
+BUDGET = 600  # closed-loop evaluations per controller (each = 2 references x 6 rigs)
+U_RATIO = 1.5  # u_rms above this multiple of the feed-forward command is penalised
+U_WEIGHT = 0.1  # cost per unit of excess u_rms ratio (relative RMSE units)
 
 
 @dataclass(frozen=True)
@@ -95,17 +109,29 @@ def training_references() -> list[Any]:
     return [road_reference(c, v, TRAINING_S, seed)[0] for c, v, seed in TRAINING]
 
 
+def feedforward_u_rms(ref: Any, rig: PlantParams) -> np.ndarray:
+    """(2,) rms command [V] of a perfect velocity feed-forward on `rig`: rms(v_ref) (-f1) / (f3 sqrt(P_s))."""
+    f1, _, f3 = rig.hydraulic_coefficients()
+    v_rms = np.sqrt(np.mean(np.asarray(ref.v_m_s) ** 2, axis=0))
+    return v_rms * (-f1) / (f3 * math.sqrt(rig.supply_pressure_pa))
+
+
+def case_cost(spec: ControllerSpec, ref: Any, rig: PlantParams) -> float:
+    """Relative RMSE + u_rms excess penalty of one closed-loop run; 10 + unfinished fraction if it trips."""
+    res = simulate(ref, rig, spec, seed=7)
+    if res.status != "completed":
+        return 10.0 + 1.0 - res.ticks_done / res.ticks_planned
+    m = recording_metrics(res.recording)
+    u_ff = feedforward_u_rms(ref, rig)
+    excess = max(max(0.0, m[a].u_rms_v / u_ff[i] - U_RATIO) for i, a in enumerate(("front", "rear")))
+    return 0.5 * (m["front"].relative_rmse + m["rear"].relative_rmse) + U_WEIGHT * excess
+
+
 def score(spec: ControllerSpec, refs: list[Any], plant: PlantParams) -> float:
-    total = 0.0
-    cases = [(ref, plant.with_factors(*f)) for ref in refs for f in TRAINING_RIGS]
-    for ref, rig in cases:
-        res = simulate(ref, rig, spec, seed=7)
-        if res.status != "completed":
-            total += 10.0 + 1.0 - res.ticks_done / res.ticks_planned
-            continue
-        m = recording_metrics(res.recording)
-        total += 0.5 * (m["front"].relative_rmse + m["rear"].relative_rmse)
-    return total / len(cases)
+    """Robust objective: (mean + max) / 2 of the case costs over references x TRAINING_RIGS."""
+    costs = [case_cost(spec, ref, plant.with_factors(*f)) for ref in refs for f in TRAINING_RIGS]
+    c = [x if math.isfinite(x) else 20.0 for x in costs]
+    return 0.5 * (float(np.mean(c)) + max(c))
 
 
 def tune(name: str, budget: int, refs: list[Any], plant: PlantParams) -> dict[str, Any]:

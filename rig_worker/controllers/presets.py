@@ -1,12 +1,15 @@
 """Named controller presets: the tuned defaults (with how they were obtained) and the paper's gains.
 
 Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`): scipy
-`differential_evolution` over the log of the listed gains, the same budget of closed-loop
-evaluations per controller (TUNING_BUDGET), minimising the mean relative RMSE over the same
-training references (ISO 8608 class B at 50 km/h seed 101 and class D at 30 km/h seed 202,
-10 s each) on three training rigs (nominal; bulk modulus x0.85 with valve gain x0.8 and x1.2,
-the design uncertainty of the valve gain), default imperfections and the bike. Never the benchmark's references or its mismatch. Values are the
-optimiser's output rounded to 3 significant digits (TUNED_ON records the run).
+`differential_evolution` over the log of the listed gains (seed 0, no polish), the same budget
+of closed-loop evaluations per controller (TUNING_BUDGET), minimising a ROBUST objective: the
+mean plus the worst case, halved, of a per-run cost (relative RMSE, plus a penalty on u_rms
+above 1.5 x the perfect feed-forward command, i.e. limit cycling; 10+ for a supervisor trip)
+over the training references (ISO 8608 class B at 50 km/h seed 101 and class D at 30 km/h seed
+202, 5 s each) on six training rigs, the grid bulk modulus {x0.6, x0.8, x1.0} x valve gain
+{x0.8, x1.25}, default imperfections and the bike. Never the benchmark's references; the
+benchmark's rig (x0.7, x1.2) lies inside the grid's region but is not a grid point. Values are
+the optimiser's output rounded to 3 significant digits (TUNED_ON records the run).
 
 Presets:
   adaptive           the paper's law (Eq. 8-16, NOTES.md derivation) with normalised estimates,
@@ -25,13 +28,13 @@ from dataclasses import replace
 
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
-TUNING_BUDGET = 600  # closed-loop evaluations per controller, each over 2 references x 3 rigs
-TUNED_ON = "benchmarks/tune_controllers.py (budget 600, mass_factor in [0.3, 4]); objectives: pid 0.0297, backstepping 0.0217, adaptive 0.0183, adaptive-extended 0.0383"
+TUNING_BUDGET = 1800  # closed-loop evaluations per controller, each over 2 references x 6 rigs
+TUNED_ON = "benchmarks/tune_controllers.py --budget 1800 (robust grid objective, 5 s references); objectives: pid 0.0423, backstepping 0.0318, adaptive 0.0199, adaptive-extended 0.0622"
 
 PID = ControllerSpec(
     name="pid",
     kind="pid",
-    pid=PidGains(kp_v_m=4880.0, ki_v_m_s=229.0, kd_v_s_m=7.07, kff_v_s_m=14.4, derivative_cutoff_hz=382.0),
+    pid=PidGains(kp_v_m=4560.0, ki_v_m_s=56.2, kd_v_s_m=6.73, kff_v_s_m=15.8, derivative_cutoff_hz=396.0),
 )
 
 # the paper's structure: differentiator velocity, estimated x2 in the flow term, no extras
@@ -44,12 +47,12 @@ BACKSTEPPING = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=504.0,
-        k2_per_s=477.0,
-        k3_per_s=864.0,
-        observer_hz=43.6,
-        mass_factor=3.20,
-        valve_tau_s=1.84e-3,
+        k1_per_s=755.0,
+        k2_per_s=667.0,
+        k3_per_s=574.0,
+        observer_hz=18.7,
+        mass_factor=2.91,
+        valve_tau_s=0.495e-3,
     ),
 )
 
@@ -58,13 +61,13 @@ ADAPTIVE = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=342.0,
-        k2_per_s=637.0,
-        k3_per_s=867.0,
-        observer_hz=66.1,
-        mass_factor=2.55,
-        valve_tau_s=4.30e-3,
-        gamma=(0.000350, 0.0, 0.217),
+        k1_per_s=521.0,
+        k2_per_s=661.0,
+        k3_per_s=403.0,
+        observer_hz=125.0,
+        mass_factor=3.71,
+        valve_tau_s=2.84e-3,
+        gamma=(0.000317, 0.0, 0.181),
     ),
 )
 
@@ -72,16 +75,16 @@ ADAPTIVE_EXTENDED = ControllerSpec(
     name="adaptive-extended",
     kind="backstepping",
     backstepping=BacksteppingGains(
-        k1_per_s=241.0,
-        k2_per_s=268.0,
-        k3_per_s=175.0,
-        gamma=(0.245, 0.0, 0.000732),
+        k1_per_s=363.0,
+        k2_per_s=187.0,
+        k3_per_s=245.0,
+        gamma=(2.70, 0.0, 0.000960),
         observer="eso",
-        observer_hz=88.3,
-        mass_factor=3.73,
+        observer_hz=110.0,
+        mass_factor=3.15,
         load_compensation=True,
-        valve_tau_s=3.51e-3,
-        command_filter_hz=127.0,
+        valve_tau_s=4.57e-3,
+        command_filter_hz=39.8,
         desired_compensation=True,
     ),
 )
