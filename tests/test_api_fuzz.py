@@ -171,6 +171,97 @@ def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient
     get_settings.cache_clear()
 
 
+# 5xx bugs found by the hand-written tests below and not yet fixed by their owners: test name (with
+# its [backend]) -> the bug. Strict: once a bug is fixed its test fails, so drop the entry.
+# (Not for fuzzed operations: schemathesis' pytest plugin cannot report a strict XPASS.)
+_BACKENDS = ("sqlite", "postgres")
+_OVERFLOW = (
+    "ids/offsets beyond the database integer range give a 500 (SQLite OverflowError >= 2**63, "
+    "PostgreSQL NumericValueOutOfRange >= 2**31) in recordings, rigs, runs, campaigns, reports, workers"
+)
+KNOWN_5XX: dict[str, str] = {
+    **{
+        f"{test}[{b}]": _OVERFLOW
+        for b in _BACKENDS
+        for test in (
+            "test_huge_and_negative_path_ids_are_4xx",
+            "test_pagination_bounds",
+            "test_huge_ids_in_query_and_body_are_4xx",
+        )
+    },
+    **{
+        f"test_huge_query_numbers_are_4xx[{b}]": (
+            "recording samples with start/end = +-inf or 1e308: OverflowError in recordings.service.load_window"
+        )
+        for b in _BACKENDS
+    },
+    "test_nul_bytes_in_text_are_not_5xx[postgres]": "NUL in text fields/filters: psycopg DataError (500)",
+    **{
+        f"test_hostile_run_recordings_are_4xx[{b}]": (
+            "result upload: scalar t_s (IndexError), 0-d theta_names (TypeError), 3-d x_m (ValueError in the "
+            "report), 8 TB .npy header (MemoryError), broken zip (BadZipFile) give a 500"
+        )
+        for b in _BACKENDS
+    },
+    **{
+        f"test_reads_of_odd_accepted_recordings_are_not_5xx[{b}]": (
+            "GET /api/runs/{id}/channels of an accepted result with decreasing t_s fails mid-stream (BadInput "
+            "raised in the export generator after a 200 started)"
+        )
+        for b in _BACKENDS
+    },
+}
+
+# Set while ids beyond the database's integer range still give a 500 (the hand-written
+# test_huge_* tests pin that bug, strictly, through KNOWN_5XX). Meanwhile the fuzzer keeps its
+# integers inside the range, so that it goes on finding other bugs in the same operations
+# instead of stopping at this one. None once fixed.
+ID_OVERFLOW_500: str | None = _OVERFLOW
+
+
+@pytest.fixture(autouse=True)
+def _known_5xx(request: pytest.FixtureRequest) -> None:
+    reason = KNOWN_5XX.get(request.node.name)
+    if reason and getattr(request.node, "operation_label", None) is None:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
+
+
+def _id_limit() -> int:
+    """Largest integer the fuzz database stores (PostgreSQL ids are INTEGER, SQLite's are 64-bit)."""
+    return 2**31 - 1 if os.environ.get("ROADLAB_FUZZ_BACKEND") == "postgres" else 2**63 - 1
+
+
+def _in_id_range(value: Any) -> Any:
+    """`value` with integers (also integral floats, digit strings) clamped into the database's range."""
+    limit = _id_limit()
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int) or (isinstance(value, float) and value.is_integer()):
+        return type(value)(max(-limit, min(limit, value)))
+    if isinstance(value, str) and value.lstrip("-").isdigit() and abs(int(value)) > limit:
+        return str(max(-limit, min(limit, int(value))))
+    if isinstance(value, dict):
+        return {k: _in_id_range(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_in_id_range(v) for v in value]
+    return value
+
+
+@schema.hook
+def map_path_parameters(context: Any, path_parameters: dict[str, Any]) -> dict[str, Any]:
+    return _in_id_range(path_parameters) if ID_OVERFLOW_500 else path_parameters
+
+
+@schema.hook
+def map_query(context: Any, query: dict[str, Any]) -> dict[str, Any]:
+    return _in_id_range(query) if ID_OVERFLOW_500 else query
+
+
+@schema.hook
+def map_body(context: Any, body: Any) -> Any:
+    return _in_id_range(body) if ID_OVERFLOW_500 else body
+
+
 # Operations that change or consume the seeded objects get objects of their own.
 _MUTATING_SUFFIXES = ("/abort", "/cancel", "/pause", "/resume", "/start", "/heartbeat", "/result", "/claim")
 
