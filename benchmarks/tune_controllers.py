@@ -23,7 +23,7 @@ fighting noise, not tracking. A run that trips (supervisor) or goes unstable cos
 J = (mean_cases(c) + max_cases(c)) / 2. The benchmark's references (Belgian block, class C at
 30 km/h) are never used here.
 
-    .venv/bin/python benchmarks/tune_controllers.py [--budget 300] [--only adaptive,...] [--json]
+    .venv/bin/python benchmarks/tune_controllers.py [--budget 1800] [--only adaptive,...] [--json]
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ TRAINING = (("B", 50 / 3.6, 101), ("D", 30 / 3.6, 202))
 TRAINING_S = 5.0
 # (bulk modulus factor, valve gain factor): a grid over the region, not the benchmark's point
 TRAINING_RIGS = tuple((b, g) for b in (0.6, 0.8, 1.0) for g in (0.8, 1.25))
-BUDGET = 600  # closed-loop evaluations per controller (each = 2 references x 6 rigs)
+BUDGET = 1800  # closed-loop evaluations per controller (each = 2 references x 6 rigs; 4-5 min on one core)
 U_RATIO = 1.5  # u_rms above this multiple of the feed-forward command is penalised
 U_WEIGHT = 0.1  # cost per unit of excess u_rms ratio (relative RMSE units)
 
