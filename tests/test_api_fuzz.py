@@ -14,6 +14,7 @@ import io
 import itertools
 import json
 import os
+import re
 import uuid
 import zipfile
 from collections.abc import Callable, Iterator
@@ -238,7 +239,7 @@ def _in_id_range(value: Any) -> Any:
         return value
     if isinstance(value, int) or (isinstance(value, float) and value.is_integer()):
         return type(value)(max(-limit, min(limit, value)))
-    if isinstance(value, str) and value.lstrip("-").isdigit() and abs(int(value)) > limit:
+    if isinstance(value, str) and re.fullmatch(r"-?[0-9]+", value) and abs(int(value)) > limit:
         return str(max(-limit, min(limit, int(value))))
     if isinstance(value, dict):
         return {k: _in_id_range(v) for k, v in value.items()}
