@@ -176,48 +176,14 @@ def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient
 # its [backend]) -> the bug. Strict: once a bug is fixed its test fails, so drop the entry.
 # (Not for fuzzed operations: schemathesis' pytest plugin cannot report a strict XPASS.)
 _BACKENDS = ("sqlite", "postgres")
-_OVERFLOW = (
-    "ids/offsets beyond the database integer range give a 500 (SQLite OverflowError >= 2**63, "
-    "PostgreSQL NumericValueOutOfRange >= 2**31) in recordings, rigs, runs, campaigns, reports, workers"
-)
 KNOWN_5XX: dict[str, str] = {
-    **{
-        f"{test}[{b}]": _OVERFLOW
-        for b in _BACKENDS
-        for test in (
-            "test_huge_and_negative_path_ids_are_4xx",
-            "test_pagination_bounds",
-            "test_huge_ids_in_query_and_body_are_4xx",
-        )
-    },
-    **{
-        f"test_huge_query_numbers_are_4xx[{b}]": (
-            "recording samples with start/end = +-inf or 1e308: OverflowError in recordings.service.load_window"
-        )
-        for b in _BACKENDS
-    },
-    "test_nul_bytes_in_text_are_not_5xx[postgres]": "NUL in text fields/filters: psycopg DataError (500)",
-    **{
-        f"test_hostile_run_recordings_are_4xx[{b}]": (
-            "result upload: scalar t_s (IndexError), 0-d theta_names (TypeError), 3-d x_m (ValueError in the "
-            "report), 8 TB .npy header (MemoryError), broken zip (BadZipFile) give a 500"
-        )
-        for b in _BACKENDS
-    },
-    **{
-        f"test_reads_of_odd_accepted_recordings_are_not_5xx[{b}]": (
-            "GET /api/runs/{id}/channels of an accepted result with decreasing t_s fails mid-stream (BadInput "
-            "raised in the export generator after a 200 started)"
-        )
-        for b in _BACKENDS
-    },
 }
 
 # Set while ids beyond the database's integer range still give a 500 (the hand-written
 # test_huge_* tests pin that bug, strictly, through KNOWN_5XX). Meanwhile the fuzzer keeps its
 # integers inside the range, so that it goes on finding other bugs in the same operations
 # instead of stopping at this one. None once fixed.
-ID_OVERFLOW_500: str | None = _OVERFLOW
+ID_OVERFLOW_500: str | None = None
 
 
 @pytest.fixture(autouse=True)
@@ -741,19 +707,22 @@ def test_reads_of_odd_accepted_recordings_are_not_5xx(client: TestClient) -> Non
     from tests.server.runs.lab import make_recording
 
     good = make_recording(n=200)
-    odd = {
-        "decreasing t_s": dataclasses.replace(good, t_s=-good.t_s),
-        "constant t_s": dataclasses.replace(good, t_s=np.zeros(200)),
-        "NaN positions": dataclasses.replace(good, x_m=np.full((200, 2), np.nan)),
-        "one tick": make_recording(n=1),
+    base: dict[str, Any] = {f.name: getattr(good, f.name) for f in fields(good) if f.name != "theta_names"}
+    base["theta_names"] = np.array(good.theta_names, dtype=str)
+    one = make_recording(n=1)
+    odd = {  # raw archives: the server, not the client library, decides what it accepts
+        "decreasing t_s": _npz({**base, "t_s": -good.t_s}),
+        "constant t_s": _npz({**base, "t_s": np.zeros(200)}),
+        "NaN positions": _npz({**base, "x_m": np.full((200, 2), np.nan)}),
+        "one tick": one.to_npz_bytes(),
     }
     probe = _Probe(client)
-    for index, (name, recording) in enumerate(odd.items()):
+    for index, (name, archive) in enumerate(odd.items()):
         seeds = seed(client, index)
         meta = json.dumps(
             {"lease_token": seeds.lease_token, "status": "completed", "reason": None, "safety_events": []}
         )
-        files = {"recording": ("r.npz", recording.to_npz_bytes(), "application/octet-stream")}
+        files = {"recording": ("r.npz", archive, "application/octet-stream")}
         status, _ = probe.send(
             f"upload {name}",
             "POST",

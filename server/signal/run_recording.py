@@ -7,12 +7,16 @@ and read by reports. Shapes: N loop ticks, 2 actuators (0 front, 1 rear), P para
 from __future__ import annotations
 
 import io
+import zipfile
 from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numpy.typing import NDArray
 
 ACTUATORS = ("front", "rear")
+
+# An upload may declare at most this much array data in total (after decompression).
+MAX_DECODED_BYTES = 2 * 1024**3
 
 # field name -> unit, for exports and reports
 UNITS: dict[str, str] = {
@@ -55,24 +59,26 @@ class RunRecording:
     theta_true: NDArray[np.float64] = field(default_factory=lambda: np.zeros((2, 0)))
 
     def __post_init__(self) -> None:
-        n = np.asarray(self.t_s).shape[0]
-        for f in fields(self):
-            if f.name in ("theta_names",):
-                continue
-            arr = np.asarray(getattr(self, f.name), dtype=np.float64)
-            object.__setattr__(self, f.name, arr)
-            if f.name in ("t_s",):
-                continue
-            if f.name == "theta_true":
-                if arr.shape != (2, len(self.theta_names)):
-                    raise ValueError(f"theta_true must have shape (2, {len(self.theta_names)})")
-                continue
-            if f.name == "theta" and arr.size == 0 and not self.theta_names:
-                object.__setattr__(self, f.name, np.zeros((n, 2, 0)))
-                continue
-            if arr.shape[:2] != (n, 2):
-                raise ValueError(f"{f.name} must have shape (N={n}, 2, ...), got {arr.shape}")
-        object.__setattr__(self, "theta_names", tuple(self.theta_names))
+        """Validate shapes and the time base: anything malformed raises ValueError with the reason."""
+        t = _numeric("t_s", self.t_s)
+        if t.ndim != 1:  # empty is fine: a run refused in pre-flight recorded nothing
+            raise ValueError(f"t_s must be a 1-D array, got shape {t.shape}")
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ValueError("t_s must be finite and strictly increasing")
+        object.__setattr__(self, "t_s", t)
+        n = t.size
+        names = self.theta_names
+        if isinstance(names, str) or not all(isinstance(x, str) for x in names):
+            raise ValueError("theta_names must be a sequence of strings")
+        object.__setattr__(self, "theta_names", tuple(names))
+        p = len(self.theta_names)
+        theta = self.theta if np.size(self.theta) or p else np.zeros((n, 2, 0))
+        expected = {name: (n, 2) for name in _CHANNELS} | {"theta": (n, 2, p), "theta_true": (2, p)}
+        for name, shape in expected.items():
+            arr = _numeric(name, theta if name == "theta" else getattr(self, name))
+            if arr.shape != shape:
+                raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+            object.__setattr__(self, name, arr)
 
     @property
     def n(self) -> int:
@@ -91,11 +97,52 @@ class RunRecording:
 
     @classmethod
     def from_npz_bytes(cls, data: bytes) -> RunRecording:
-        """Parse an uploaded recording; raises ValueError with a reason on anything malformed."""
+        """Parse an uploaded recording; raises ValueError with a reason on anything malformed.
+
+        Array headers are checked against the archive before any array is read, so a member
+        that promises terabytes is refused instead of allocated.
+        """
         try:
+            _check_declared_sizes(data)
             with np.load(io.BytesIO(data), allow_pickle=False) as z:
+                missing = [f.name for f in fields(cls) if f.name not in z.files]
+                if missing:
+                    raise ValueError(f"missing arrays: {', '.join(missing)}")
                 kwargs = {f.name: z[f.name] for f in fields(cls) if f.name != "theta_names"}
-                kwargs["theta_names"] = tuple(str(s) for s in z["theta_names"])
-        except (OSError, KeyError, ValueError, EOFError) as exc:
+                names = z["theta_names"]
+        except (OSError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
             raise ValueError(f"not a valid run recording: {exc}") from None
-        return cls(**kwargs)
+        if names.ndim != 1 or names.dtype.kind not in "US":
+            raise ValueError("theta_names must be a 1-D array of strings")
+        return cls(theta_names=tuple(str(s) for s in names), **kwargs)
+
+
+_CHANNELS = ("ref_x_m", "ref_v_m_s", "ref_a_m_s2", "x_m", "p_a_pa", "p_b_pa", "u_v")
+
+
+def _numeric(name: str, value: object) -> NDArray[np.float64]:
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "fiub":
+        raise ValueError(f"{name} must be real numbers, got dtype {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
+
+
+def _check_declared_sizes(data: bytes) -> None:
+    """Refuse archives whose .npy headers declare more data than they hold or than we accept."""
+    total = 0
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        for info in archive.infolist():
+            with archive.open(info) as member:
+                version = np.lib.format.read_magic(member)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+            declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if declared > info.file_size:
+                raise ValueError(
+                    f"{info.filename}: header declares {declared} bytes, the archive holds {info.file_size}"
+                )
+            total += declared
+            if total > MAX_DECODED_BYTES:
+                raise ValueError(f"arrays exceed {MAX_DECODED_BYTES} bytes decoded")
