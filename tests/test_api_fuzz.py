@@ -9,7 +9,6 @@ nested JSON, wrong content types, non-UTF-8 bodies, huge path ids, bad paginatio
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import itertools
 import json
@@ -176,8 +175,7 @@ def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient
 # its [backend]) -> the bug. Strict: once a bug is fixed its test fails, so drop the entry.
 # (Not for fuzzed operations: schemathesis' pytest plugin cannot report a strict XPASS.)
 _BACKENDS = ("sqlite", "postgres")
-KNOWN_5XX: dict[str, str] = {
-}
+KNOWN_5XX: dict[str, str] = {}
 
 # Set while ids beyond the database's integer range still give a 500 (the hand-written
 # test_huge_* tests pin that bug, strictly, through KNOWN_5XX). Meanwhile the fuzzer keeps its
