@@ -6,6 +6,7 @@ and rolls back on any error, so a failed store leaves no row behind.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -287,11 +288,19 @@ class ChannelWindow(NamedTuple):
     samples: np.ndarray
 
 
+# Window times beyond this name no sample of any recording (Unix time stamps are ~1.7e9 s).
+MAX_WINDOW_TIME_S = 1e10
+
+
 def load_window(
     session: Session, recording_id: int, channel_name: str, start_s: float | None, end_s: float | None
 ) -> ChannelWindow:
     """Samples with start_s <= t <= end_s; for uniform channels only the chunks needed are decoded."""
     row = _channel_row(session, recording_id, channel_name)
+    for what, value in (("start", start_s), ("end", end_s)):
+        # A time of 1e308 s (or inf) would make an infinite sample index.
+        if value is not None and not (math.isfinite(value) and abs(value) <= MAX_WINDOW_TIME_S):
+            raise BadInput(f"{what} must be a finite time within +-{MAX_WINDOW_TIME_S:g} s, got {value}")
     if start_s is not None and end_s is not None and end_s < start_s:
         raise BadInput(f"end ({end_s} s) is before start ({start_s} s)")
     if row.uniform:
