@@ -7,6 +7,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from server.ids import BodyId, Text
 from server.rigs.schemas import RigLimitOverrides
 from server.runs.schemas import ControllerSpec
 
@@ -18,7 +19,7 @@ class BlockCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    reference_id: int
+    reference_id: BodyId
     repetitions: int | None = Field(default=None, ge=1, le=1_000_000)
     duration_s: float | None = Field(
         default=None, gt=0, le=1e8, description="total run time of the block [s]"
@@ -36,8 +37,8 @@ class BlockCreate(BaseModel):
 class CampaignCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    name: str = Field(min_length=1, max_length=200)
-    rig_id: int
+    name: Text = Field(min_length=1, max_length=200)
+    rig_id: BodyId
     blocks: list[BlockCreate] = Field(min_length=1, max_length=1000)
     start_at: datetime | None = Field(
         default=None, description="UTC start time; null = as soon as the rig is free"

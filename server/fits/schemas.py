@@ -7,6 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from server.ids import Text
 from server.signal.harmonic_fit import DEFAULT_K
 from server.signal.preprocess import DEFAULT_BAND_HZ, DEFAULT_FILTER_ORDER
 from server.signal.segmented import DEFAULT_OVERLAP_S, DEFAULT_WINDOW_S
@@ -17,7 +18,7 @@ class FitCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    channel: str = Field(min_length=1, max_length=200, description="channel name of the recording")
+    channel: Text = Field(min_length=1, max_length=200, description="channel name of the recording")
     start_s: float | None = Field(None, ge=0, description="window start, s from the first sample")
     end_s: float | None = Field(None, gt=0, description="window end, s from the first sample")
     k: int = Field(

@@ -15,6 +15,7 @@ from starlette.background import BackgroundTask
 from server.config import get_settings
 from server.db import SessionDep, new_session
 from server.errors import BadInput
+from server.ids import DbId, PageDep, Text
 from server.recordings import export, repository, service
 from server.recordings.decimate import min_max_envelope
 from server.recordings.readers import read_recording
@@ -152,50 +153,51 @@ async def create_recording(request: Request, session: SessionDep) -> RecordingRe
 @router.get("", response_model=RecordingList)
 def list_recordings(
     session: SessionDep,
-    limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    page: PageDep,
     surface: Annotated[
-        str | None, Query(max_length=100, description="road surface (case-insensitive)")
+        Text | None, Query(max_length=100, description="road surface (case-insensitive)")
     ] = None,
-    tag: Annotated[str | None, Query(max_length=64)] = None,
+    tag: Annotated[Text | None, Query(max_length=64)] = None,
 ) -> RecordingList:
-    rows, total = repository.page(session, limit=limit, offset=offset, surface=surface, tag=tag)
+    rows, total = repository.page(session, limit=page.limit, offset=page.offset, surface=surface, tag=tag)
     return RecordingList(
         items=[RecordingSummary.model_validate(r, from_attributes=True) for r in rows],
         total=total,
-        limit=limit,
-        offset=offset,
+        limit=page.limit,
+        offset=page.offset,
     )
 
 
 @router.get("/{recording_id}", response_model=RecordingRead)
-def read_recording_endpoint(recording_id: int, session: SessionDep) -> RecordingRead:
+def read_recording_endpoint(recording_id: DbId, session: SessionDep) -> RecordingRead:
     return _read(service.get_recording(session, recording_id))
 
 
 @router.patch("/{recording_id}", response_model=RecordingRead)
-def update_recording(recording_id: int, changes: RecordingUpdate, session: SessionDep) -> RecordingRead:
+def update_recording(recording_id: DbId, changes: RecordingUpdate, session: SessionDep) -> RecordingRead:
     return _read(service.update_recording(session, recording_id, changes))
 
 
 @router.delete("/{recording_id}", status_code=204)
-def delete_recording(recording_id: int, session: SessionDep) -> Response:
+def delete_recording(recording_id: DbId, session: SessionDep) -> Response:
     service.delete_recording(session, recording_id)
     return Response(status_code=204)
 
 
 @router.get("/{recording_id}/channels", response_model=list[ChannelRead])
-def list_channels(recording_id: int, session: SessionDep) -> list[ChannelRead]:
+def list_channels(recording_id: DbId, session: SessionDep) -> list[ChannelRead]:
     rec = service.get_recording(session, recording_id)
     return [ChannelRead.model_validate(c, from_attributes=True) for c in rec.channels]
 
 
 @router.get("/{recording_id}/export")
 def export_recording(
-    recording_id: int,
+    recording_id: DbId,
     session: SessionDep,
     format: Annotated[str, Query(pattern="^(csv|rpc3)$")] = "csv",
-    channels: Annotated[str | None, Query(description="comma-separated channel names (default: all)")] = None,
+    channels: Annotated[
+        Text | None, Query(description="comma-separated channel names (default: all)")
+    ] = None,
     rpc3_data_type: Annotated[str, Query(pattern="^(float|int16)$")] = "float",
 ) -> Response:
     """The stored channels (SI units) as CSV (``t [s]`` + one column per channel) or RPC III."""
@@ -222,8 +224,8 @@ def export_recording(
 
 @router.get("/{recording_id}/channels/{channel_name}/samples", response_model=SamplesRead)
 def channel_samples(
-    recording_id: int,
-    channel_name: str,
+    recording_id: DbId,
+    channel_name: Text,
     session: SessionDep,
     start: Annotated[
         float | None, Query(description="window start [s], same time origin as the file")

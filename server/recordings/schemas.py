@@ -7,6 +7,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from server.ids import refuse_nul
+
 _TAG_MAX = 64
 _TAGS_MAX = 50
 
@@ -26,16 +28,6 @@ def _clean_tags(tags: list[str] | None) -> list[str] | None:
     if len(out) > _TAGS_MAX:
         raise ValueError(f"at most {_TAGS_MAX} tags")
     return out
-
-
-def _contains_nul(value: Any) -> bool:
-    if isinstance(value, str):
-        return "\x00" in value
-    if isinstance(value, dict):
-        return any(_contains_nul(k) or _contains_nul(v) for k, v in value.items())
-    if isinstance(value, (list, tuple)):
-        return any(_contains_nul(v) for v in value)
-    return False
 
 
 class RecordingMetadata(BaseModel):
@@ -58,9 +50,7 @@ class RecordingMetadata(BaseModel):
     @classmethod
     def _no_nul(cls, data: Any) -> Any:
         """PostgreSQL text cannot hold NUL characters: refuse them in any field (a 422, not a 500)."""
-        if _contains_nul(data):
-            raise ValueError("text fields must not contain NUL characters")
-        return data
+        return refuse_nul(data)
 
     @field_validator("tags")
     @classmethod

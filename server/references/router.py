@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import json
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from fastapi import APIRouter, Path, Query, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
 from server.config import get_settings
 from server.db import SessionDep
 from server.errors import BadInput
+from server.ids import MAX_DB_INT, DbId, DbIdFilter, PageDep
 from server.references import service
 from server.references.schemas import (
-    MAX_ID,
-    MAX_OFFSET,
     EnvelopeOverrides,
     ReferenceCreate,
     ReferenceList,
@@ -27,8 +26,6 @@ from server.signal.reference import DEFAULT_LOOP_RATE_HZ, MAX_SAMPLE_RATE_HZ, MI
 from server.signal.sampled_displacement import DEFAULT_BANDWIDTH_HZ
 
 router = APIRouter(prefix="/references", tags=["references"])
-
-ReferenceId = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 _SHAPING_FIELDS = tuple(ShapingFields.model_fields)
 _ENVELOPE_FIELDS = tuple(EnvelopeOverrides.model_fields)
@@ -88,8 +85,8 @@ async def upload_reference(request: Request, session: SessionDep) -> ReferenceRe
                 {k: fields[k] for k in _ENVELOPE_FIELDS if k in fields}
             )
             rig_id = int(fields["rig_id"]) if "rig_id" in fields else None
-            if rig_id is not None and not 1 <= rig_id <= MAX_ID:
-                raise BadInput(f"rig_id must be in [1, {MAX_ID}], got {rig_id}")
+            if rig_id is not None and not 1 <= rig_id <= MAX_DB_INT:
+                raise BadInput(f"rig_id must be in [1, {MAX_DB_INT}], got {rig_id}")
             bandwidth = float(fields.get("bandwidth_hz", DEFAULT_BANDWIDTH_HZ))
         except ValidationError as exc:
             raise BadInput(_validation_detail(exc)) from None
@@ -121,16 +118,15 @@ async def upload_reference(request: Request, session: SessionDep) -> ReferenceRe
 @router.get("", response_model=ReferenceList)
 def list_references(
     session: SessionDep,
-    fit_id: int | None = Query(None, ge=1, le=MAX_ID),
+    page: PageDep,
+    fit_id: DbIdFilter = None,
     kind: Literal["fits", "upload"] | None = None,
-    offset: int = Query(0, ge=0, le=MAX_OFFSET),
-    limit: int = Query(50, ge=1, le=500),
 ) -> ReferenceList:
-    return service.list_references(session, offset=offset, limit=limit, fit_id=fit_id, kind=kind)
+    return service.list_references(session, offset=page.offset, limit=page.limit, fit_id=fit_id, kind=kind)
 
 
 @router.get("/{reference_id}", response_model=ReferenceRead)
-def read_reference(reference_id: ReferenceId, session: SessionDep) -> ReferenceRead:
+def read_reference(reference_id: DbId, session: SessionDep) -> ReferenceRead:
     return service.to_read(session, service.get_reference(session, reference_id))
 
 
@@ -142,7 +138,7 @@ def read_reference(reference_id: ReferenceId, session: SessionDep) -> ReferenceR
     },
 )
 def reference_samples(
-    reference_id: ReferenceId,
+    reference_id: DbId,
     session: SessionDep,
     rate: float = Query(
         DEFAULT_LOOP_RATE_HZ, ge=MIN_SAMPLE_RATE_HZ, le=MAX_SAMPLE_RATE_HZ, description="loop rate [Hz]"
@@ -177,7 +173,7 @@ def reference_samples(
 
 
 @router.delete("/{reference_id}", status_code=204)
-def delete_reference(reference_id: ReferenceId, session: SessionDep) -> Response:
+def delete_reference(reference_id: DbId, session: SessionDep) -> Response:
     """409 while runs or campaign blocks use the reference."""
     service.delete_reference(session, reference_id)
     return Response(status_code=204)

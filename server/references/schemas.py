@@ -7,10 +7,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from server.ids import BodyId, Text
 from server.signal.reference import DEFAULT_FADE_S
-
-MAX_ID = 2**31 - 1  # ids are INTEGER (32-bit on PostgreSQL): larger ones name nothing (422, not an overflow)
-MAX_OFFSET = 2**63 - 1  # list offsets are bound as 64-bit integers
 
 
 class EnvelopeOverrides(BaseModel):
@@ -53,16 +51,14 @@ class ReferenceCreate(ShapingFields):
     delay is added unless `delay_s` is given.
     """
 
-    name: str | None = Field(None, max_length=200)
-    front_fit_id: int = Field(ge=1, le=MAX_ID)
-    rear_fit_id: int | None = Field(None, ge=1, le=MAX_ID)
+    name: Text | None = Field(None, max_length=200)
+    front_fit_id: BodyId
+    rear_fit_id: BodyId | None = None
     delay_s: float | None = Field(None, ge=0, le=10.0, description="rear delay [s] (paper: 0.1)")
     speed_m_s: float | None = Field(
         None, gt=0, description="vehicle speed for delay = wheelbase / speed [m/s]"
     )
-    rig_id: int | None = Field(
-        None, ge=1, le=MAX_ID, description="take the envelope from this rig's geometry and limits"
-    )
+    rig_id: BodyId | None = Field(None, description="take the envelope from this rig's geometry and limits")
     envelope: EnvelopeOverrides = Field(default_factory=lambda: EnvelopeOverrides.model_validate({}))
 
 

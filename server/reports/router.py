@@ -8,6 +8,7 @@ from fastapi import APIRouter, Query, Response
 from fastapi.responses import StreamingResponse
 
 from server.db import SessionDep
+from server.ids import DbId
 from server.reports import service
 from server.reports.channels import recording_csv, recording_rpc3
 
@@ -15,7 +16,7 @@ router = APIRouter(tags=["reports"])
 
 
 @router.get("/runs/{run_id}/report")
-def run_report(run_id: int, session: SessionDep) -> dict[str, Any]:
+def run_report(run_id: DbId, session: SessionDep) -> dict[str, Any]:
     """Per actuator Table 3 (rmse_m, max_error_m, std_error_m, u_rms_v) + relative RMSE, error
     histogram, spectra, tracking amplitude/phase vs frequency; parameter estimates; safety events."""
     return service.run_report(session, run_id)
@@ -26,7 +27,9 @@ def run_report(run_id: int, session: SessionDep) -> dict[str, Any]:
     response_class=Response,
     responses={200: {"content": {"text/csv": {}, "application/octet-stream": {}}}},
 )
-def run_channels(run_id: int, session: SessionDep, format: Literal["csv", "rpc3"] = Query("csv")) -> Response:
+def run_channels(
+    run_id: DbId, session: SessionDep, format: Literal["csv", "rpc3"] = Query("csv")
+) -> Response:
     """Recorded channels (reference, positions, pressures, commands, errors, estimates), SI units."""
     run, recording = service.run_recording(session, run_id)
     if format == "csv":
@@ -48,6 +51,6 @@ def run_channels(run_id: int, session: SessionDep, format: Literal["csv", "rpc3"
 
 
 @router.get("/campaigns/{campaign_id}/report")
-def campaign_report(campaign_id: int, session: SessionDep) -> dict[str, Any]:
+def campaign_report(campaign_id: DbId, session: SessionDep) -> dict[str, Any]:
     """Blocks and runs with metrics per repetition, drift per 100 runs, totals."""
     return service.campaign_report(session, campaign_id)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Literal
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter
 
 from server.db import SessionDep
+from server.ids import DbId, PageDep
 from server.rigs import service
 from server.rigs.schemas import RigCreate, RigList, RigRead, RigUpdate
 
@@ -21,18 +22,17 @@ def create_rig(body: RigCreate, session: SessionDep) -> RigRead:
 @router.get("", response_model=RigList)
 def list_rigs(
     session: SessionDep,
+    page: PageDep,
     kind: Literal["sim", "udp"] | None = None,
-    offset: int = Query(0, ge=0),
-    limit: int = Query(50, ge=1, le=500),
 ) -> RigList:
-    return service.list_rigs(session, kind=kind, offset=offset, limit=limit)
+    return service.list_rigs(session, kind=kind, offset=page.offset, limit=page.limit)
 
 
 @router.get("/{rig_id}", response_model=RigRead)
-def read_rig(rig_id: int, session: SessionDep) -> RigRead:
+def read_rig(rig_id: DbId, session: SessionDep) -> RigRead:
     return service.to_read(session, service.get_rig(session, rig_id))
 
 
 @router.patch("/{rig_id}", response_model=RigRead)
-def update_rig(rig_id: int, body: RigUpdate, session: SessionDep) -> RigRead:
+def update_rig(rig_id: DbId, body: RigUpdate, session: SessionDep) -> RigRead:
     return service.to_read(session, service.update_rig(session, rig_id, body))

@@ -9,6 +9,7 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from server.ids import Text, refuse_nul
 from server.signal.envelope import Hydraulics
 
 _HYDRAULICS = Hydraulics()
@@ -114,16 +115,18 @@ def _check_scalars(value: dict[str, PlantValue] | None) -> dict[str, PlantValue]
     return value
 
 
-LinkAddress = Annotated[str | None, AfterValidator(_check_address)]
-PlantOptions = Annotated[dict[str, PlantValue] | None, AfterValidator(_check_scalars)]
+LinkAddress = Annotated[Text | None, AfterValidator(_check_address)]
+PlantOptions = Annotated[
+    dict[str, PlantValue] | None, AfterValidator(_check_scalars), AfterValidator(refuse_nul)
+]
 
 
 class RigCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    name: str = Field(min_length=1, max_length=200)
+    name: Text = Field(min_length=1, max_length=200)
     kind: RigKind = "sim"
-    description: str = Field(default="", max_length=2000)
+    description: Text = Field(default="", max_length=2000)
     geometry: RigGeometry = Field(default_factory=lambda: RigGeometry())
     limits: RigLimits = Field(default_factory=lambda: RigLimits())
     plant: PlantOptions = Field(
@@ -169,8 +172,8 @@ class RigUpdate(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    name: str | None = Field(default=None, min_length=1, max_length=200)
-    description: str | None = Field(default=None, max_length=2000)
+    name: Text | None = Field(default=None, min_length=1, max_length=200)
+    description: Text | None = Field(default=None, max_length=2000)
     geometry: RigGeometry | None = None
     limits: RigLimits | None = None
     plant: PlantOptions = None

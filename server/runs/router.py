@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter
 
 from server.db import SessionDep
+from server.ids import DbId, DbIdFilter, PageDep
 from server.runs import service
 from server.runs.schemas import RunCreate, RunList, RunRead, RunState
 
@@ -20,24 +21,23 @@ def create_run(body: RunCreate, session: SessionDep) -> RunRead:
 @router.get("", response_model=RunList)
 def list_runs(
     session: SessionDep,
+    page: PageDep,
     state: RunState | None = None,
-    rig_id: int | None = None,
-    campaign_id: int | None = None,
-    offset: int = Query(0, ge=0),
-    limit: int = Query(50, ge=1, le=500),
+    rig_id: DbIdFilter = None,
+    campaign_id: DbIdFilter = None,
 ) -> RunList:
     return service.list_runs(
-        session, state=state, rig_id=rig_id, campaign_id=campaign_id, offset=offset, limit=limit
+        session, state=state, rig_id=rig_id, campaign_id=campaign_id, offset=page.offset, limit=page.limit
     )
 
 
 @router.get("/{run_id}", response_model=RunRead)
-def read_run(run_id: int, session: SessionDep) -> RunRead:
+def read_run(run_id: DbId, session: SessionDep) -> RunRead:
     return service.read_run(session, run_id)
 
 
 @router.post("/{run_id}/abort", response_model=RunRead)
-def abort_run(run_id: int, session: SessionDep) -> RunRead:
+def abort_run(run_id: DbId, session: SessionDep) -> RunRead:
     """Queued: aborted now. Claimed/running: the worker sees abort_requested, fades out, ends `aborted`."""
     run = service.abort_run(session, run_id)
     return service.to_read(run, result=service.has_result(session, run.id))

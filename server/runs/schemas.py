@@ -8,6 +8,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from server.ids import BodyId
 from server.rigs.schemas import RigLimitOverrides, RigLimits
 
 ControllerKind = Literal["adaptive", "backstepping", "pid"]
@@ -35,8 +36,8 @@ class ControllerSpec(BaseModel):
 class RunCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    reference_id: int
-    rig_id: int
+    reference_id: BodyId
+    rig_id: BodyId
     controller: ControllerSpec = Field(default_factory=ControllerSpec)
     limits: RigLimitOverrides = Field(
         default_factory=lambda: RigLimitOverrides(), description="tighten the rig's limits"

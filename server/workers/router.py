@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from server.config import get_settings
 from server.db import SessionDep
 from server.errors import BadInput, PayloadTooLarge
+from server.ids import DbId
 from server.runs.schemas import RunRead
 from server.runs.service import to_read as run_read
 from server.workers import service
@@ -38,25 +39,25 @@ def register(body: WorkerRegister, session: SessionDep) -> WorkerRegistered:
     response_model=ClaimResponse,
     responses={204: {"description": "nothing to run on this worker's rig"}},
 )
-def claim(worker_id: int, session: SessionDep) -> ClaimResponse | Response:
+def claim(worker_id: DbId, session: SessionDep) -> ClaimResponse | Response:
     claimed = service.claim(session, worker_id)
     return Response(status_code=204) if claimed is None else claimed
 
 
 @router.post("/runs/{run_id}/start", response_model=RunRead)
-def start(run_id: int, body: LeaseBody, session: SessionDep) -> RunRead:
+def start(run_id: DbId, body: LeaseBody, session: SessionDep) -> RunRead:
     return run_read(service.start(session, run_id, body.lease_token), result=False)
 
 
 @router.post("/runs/{run_id}/heartbeat", response_model=HeartbeatResponse)
-def heartbeat(run_id: int, body: HeartbeatBody, session: SessionDep) -> HeartbeatResponse:
+def heartbeat(run_id: DbId, body: HeartbeatBody, session: SessionDep) -> HeartbeatResponse:
     """Extends the lease; 409 when the lease is lost (the worker must fade out and not upload)."""
     return service.heartbeat(session, run_id, body.lease_token, body.progress)
 
 
 @router.post("/runs/{run_id}/result", response_model=ResultAccepted)
 def result(
-    run_id: int,
+    run_id: DbId,
     session: SessionDep,
     meta: Annotated[str, Form(description="JSON: lease_token, status, reason, safety_events, live_metrics")],
     recording: Annotated[UploadFile, File(description="RunRecording.to_npz_bytes()")],

@@ -7,6 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from server.ids import DbInt, Text
 from server.rigs.schemas import PlantValue, RigKind, RigLimits, RigRead
 from server.runs.schemas import ControllerSpec, RunProgress, RunRead
 
@@ -14,11 +15,11 @@ from server.runs.schemas import ControllerSpec, RunProgress, RunRead
 class WorkerRegister(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    rig_name: str = Field(min_length=1, max_length=200)
+    rig_name: Text = Field(min_length=1, max_length=200)
     rig_kind: RigKind
-    hostname: str = Field(default="", max_length=255)
-    pid: int | None = None
-    software_version: str = Field(default="", max_length=100)
+    hostname: Text = Field(default="", max_length=255)
+    pid: DbInt | None = None
+    software_version: Text = Field(default="", max_length=100)
 
 
 class WorkerRegistered(BaseModel):
@@ -74,7 +75,7 @@ class ResultMeta(BaseModel):
 
     lease_token: str = Field(min_length=1, max_length=64)
     status: Literal["completed", "failed", "aborted"]
-    reason: str | None = Field(default=None, max_length=4000)
+    reason: Text | None = Field(default=None, max_length=4000)
     safety_events: list[SafetyEvent] = Field(default_factory=list)
     live_metrics: dict[str, Any] = Field(default_factory=dict)
 
