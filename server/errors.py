@@ -49,6 +49,19 @@ class LeaseLost(DomainError):
     status_code = 409
 
 
+MAX_ECHOED_INPUT_CHARS = 200  # a 422 names the bad input, it does not send megabytes back
+
+
+def _echo(error: dict[str, Any]) -> dict[str, Any]:
+    """One validation error with a short, JSON-safe echo of the offending input."""
+    out = dict(error)
+    if "input" in out:
+        text = repr(out["input"])
+        if len(text) > MAX_ECHOED_INPUT_CHARS:
+            out["input"] = text[:MAX_ECHOED_INPUT_CHARS] + f"... ({len(text)} characters)"
+    return out
+
+
 def _json_safe(value: Any) -> Any:
     """NaN/inf (which JSON cannot carry) as their repr, recursively."""
     if isinstance(value, float) and not math.isfinite(value):
@@ -68,4 +81,5 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
         # FastAPI's default handler echoes the input; a NaN/inf input would make that a 500.
-        return JSONResponse(status_code=422, content={"detail": _json_safe(jsonable_encoder(exc.errors()))})
+        errors = [_echo(e) for e in jsonable_encoder(exc.errors())]
+        return JSONResponse(status_code=422, content={"detail": _json_safe(errors)})

@@ -122,7 +122,7 @@ _CHANNELS = ("ref_x_m", "ref_v_m_s", "ref_a_m_s2", "x_m", "p_a_pa", "p_b_pa", "u
 
 def _numeric(name: str, value: object) -> NDArray[np.float64]:
     arr = np.asarray(value)
-    if arr.dtype.kind not in "fiub":
+    if arr.dtype.kind not in "fiu":
         raise ValueError(f"{name} must be real numbers, got dtype {arr.dtype}")
     return arr.astype(np.float64, copy=False)
 
