@@ -3,13 +3,35 @@
 from __future__ import annotations
 
 import os
+import subprocess
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def _find_shared_data() -> Path:
+    """`../shared/data` beside the checkout; for a local clone (CI, fresh-clone checks), beside its origin."""
+    candidates = [Path(os.environ["ROADLAB_SHARED_DATA"])] if os.environ.get("ROADLAB_SHARED_DATA") else []
+    candidates.append(REPO_ROOT.parent / "shared" / "data")
+    try:
+        origin = subprocess.run(
+            ["git", "-C", str(REPO_ROOT), "config", "--get", "remote.origin.url"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        origin = ""
+    if origin and "://" not in origin and Path(origin).is_dir():
+        candidates.append(Path(origin).resolve().parent / "shared" / "data")
+    return next((c for c in candidates if c.is_dir()), candidates[0])
+
+
+SHARED_DATA = _find_shared_data()
 POSTGRES_ADMIN_URL = os.environ.get(
     "ROADLAB_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 )
