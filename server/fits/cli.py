@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from server.cli import CliError
-from server.signal.harmonic_fit import DEFAULT_K, METHODS, HarmonicFit, fit_harmonics, fit_to_target_r2
+from server.signal.harmonic_fit import DEFAULT_K, METHODS, HarmonicFit
 from server.signal.preprocess import DEFAULT_BAND_HZ, DEFAULT_FILTER_ORDER, Preprocessed, preprocess
-from server.signal.segmented import DEFAULT_OVERLAP_S, DEFAULT_WINDOW_S, SegmentedFit, fit_segmented
+from server.signal.segmented import DEFAULT_OVERLAP_S, DEFAULT_WINDOW_S, SegmentedFit, fit_model
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -135,21 +135,17 @@ def _uniform(channel: Any) -> tuple[np.ndarray, float, bool]:
 def _fit(
     pre: Preprocessed, args: argparse.Namespace, band: tuple[float, float]
 ) -> HarmonicFit | SegmentedFit:
-    t, y = pre.time_s, pre.samples
-    if args.segmented:
-        return fit_segmented(
-            t,
-            y,
-            k=args.frequencies,
-            window_s=args.segment_window,
-            overlap_s=args.segment_overlap,
-            method=args.method,
-            band_hz=band,
-            target_r2=args.target_r2,
-        )
-    if args.target_r2 is not None:
-        return fit_to_target_r2(t, y, args.target_r2, args.frequencies, band_hz=band)
-    return fit_harmonics(t, y, args.frequencies, method=args.method, band_hz=band)
+    return fit_model(
+        pre.time_s,
+        pre.samples,
+        k=args.frequencies,
+        method=args.method,
+        band_hz=band,
+        segmented=args.segmented,
+        window_s=args.segment_window,
+        overlap_s=args.segment_overlap,
+        target_r2=args.target_r2,
+    )
 
 
 def _payload(

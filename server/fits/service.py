@@ -15,9 +15,9 @@ from server.fits.models import Fit
 from server.fits.schemas import FitCreate, FitList, FitRead, FitSummary, Overlay
 from server.references.dependents import describe, foreign_key_dependents
 from server.signal.fit_quality import quality_report
-from server.signal.harmonic_fit import HarmonicFit, fit_harmonics, fit_to_target_r2
+from server.signal.harmonic_fit import HarmonicFit
 from server.signal.preprocess import Preprocessed, apply_steps, preprocess
-from server.signal.segmented import SegmentedFit, fit_segmented, model_from_dict
+from server.signal.segmented import SegmentedFit, fit_model, model_from_dict
 
 MAX_SPECTRUM_POINTS = 1024  # per stored spectrum curve
 DEFAULT_OVERLAY_POINTS = 2000  # buckets of the measured-vs-fitted overlay
@@ -62,21 +62,17 @@ def _preprocess(ch: _Channel, body: FitCreate) -> Preprocessed:
 
 
 def _fit(pre: Preprocessed, body: FitCreate) -> HarmonicFit | SegmentedFit:
-    t, y, band = pre.time_s, pre.samples, body.band_hz
-    if body.segmented:
-        return fit_segmented(
-            t,
-            y,
-            k=body.k,
-            window_s=body.window_s,
-            overlap_s=body.overlap_s,
-            method=body.method,
-            band_hz=band,
-            target_r2=body.target_r2,
-        )
-    if body.target_r2 is not None:
-        return fit_to_target_r2(t, y, body.target_r2, body.k, band_hz=band)
-    return fit_harmonics(t, y, body.k, method=body.method, band_hz=band)
+    return fit_model(
+        pre.time_s,
+        pre.samples,
+        k=body.k,
+        method=body.method,
+        band_hz=body.band_hz,
+        segmented=body.segmented,
+        window_s=body.window_s,
+        overlap_s=body.overlap_s,
+        target_r2=body.target_r2,
+    )
 
 
 def create_fit(session: Session, recording_id: int, body: FitCreate) -> Fit:

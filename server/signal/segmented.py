@@ -317,6 +317,36 @@ def fit_segmented(
     )
 
 
+def fit_model(
+    t: ArrayLike,
+    y: ArrayLike,
+    *,
+    k: int = DEFAULT_K,
+    method: str = "estimated",
+    band_hz: tuple[float, float] | None = None,
+    segmented: bool = False,
+    window_s: float = DEFAULT_WINDOW_S,
+    overlap_s: float = DEFAULT_OVERLAP_S,
+    target_r2: float | None = None,
+) -> HarmonicFit | SegmentedFit:
+    """The one entry point for a fit as the API and CLI describe it: segmented or one series,
+    a fixed K or the smallest K (<= k) reaching target_r2. Shapes and units as in fit_segmented."""
+    if segmented:
+        return fit_segmented(
+            t,
+            y,
+            k=k,
+            window_s=window_s,
+            overlap_s=overlap_s,
+            method=method,
+            band_hz=band_hz,
+            target_r2=target_r2,
+        )
+    if target_r2 is not None:
+        return fit_to_target_r2(t, y, target_r2, k, band_hz=band_hz)
+    return fit_harmonics(t, y, k, method=method, band_hz=band_hz)
+
+
 def model_from_dict(data: Mapping[str, Any]) -> HarmonicSeries | SegmentedHarmonicModel:
     """Rebuild either model kind from its ``to_dict()`` form (dispatch on ``kind``)."""
     kind = data.get("kind", "harmonic") if isinstance(data, Mapping) else None
