@@ -34,6 +34,7 @@ from server.errors import BadInput
 from server.signal.envelope import RigEnvelope
 from server.signal.harmonic import HarmonicSeries
 from server.signal.segmented import SegmentedHarmonicModel
+from server.signal.smoothstep import smoothstep
 from server.signal.source_eval import grid_derivatives, product_rule, source_derivatives
 
 ACTUATORS = ("front", "rear")
@@ -223,23 +224,10 @@ class ReferenceSamples:
 
 
 def smooth_ramp(s: ArrayLike) -> NDArray[np.float64]:
-    """(4, N): the degree-7 smootherstep S(s) (0 at s <= 0, 1 at s >= 1) and dS/ds, d2S/ds2, d3S/ds3.
-
-    S = 35 s^4 - 84 s^5 + 70 s^6 - 20 s^7: its first three derivatives vanish at both ends
-    (C^3), the same ramp the safety runtime fades with (1 - S there).
-    """
-    u = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
-    s2 = u * u
-    s3 = s2 * u
-    s4 = s3 * u
-    return np.stack(
-        [
-            35 * s4 - 84 * s4 * u + 70 * s4 * s2 - 20 * s4 * s3,
-            140 * s3 - 420 * s4 + 420 * s4 * u - 140 * s4 * s2,
-            420 * s2 - 1680 * s3 + 2100 * s4 - 840 * s4 * u,
-            840 * u - 5040 * s2 + 8400 * s3 - 4200 * s4,
-        ]
-    )
+    """(4, N): the C^3 smoothstep S(s) (0 at s <= 0, 1 at s >= 1) and dS/ds, d2S/ds2, d3S/ds3;
+    the same ramp the safety runtime fades with (1 - S there)."""
+    u = np.asarray(s, dtype=float)
+    return np.stack([smoothstep(u, m) for m in range(4)])
 
 
 def fade_envelope(tau: ArrayLike, duration_s: float, fade_s: float) -> NDArray[np.float64]:

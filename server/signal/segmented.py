@@ -48,25 +48,11 @@ from server.signal.harmonic_fit import (
     metrics,
     single_threaded_blas,
 )
+from server.signal.smoothstep import smoothstep
 
 DEFAULT_WINDOW_S = 10.0  # s, length of each segment
 DEFAULT_OVERLAP_S = 2.0  # s, length of each blend between neighbouring segments
 MAX_ORDER = 3  # highest derivative the model serves
-
-# S(u) and its derivatives as polynomial coefficients, lowest power first.
-_SMOOTHSTEP = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
-_SMOOTHSTEP_DERIVS = [_SMOOTHSTEP.deriv(m) for m in range(MAX_ORDER + 1)]
-
-
-def smoothstep(u: ArrayLike, order: int = 0) -> NDArray[np.float64]:
-    """d^order S / du^order of the C^3 septic smoothstep; S = 0 for u <= 0 and 1 for u >= 1."""
-    if not 0 <= order <= MAX_ORDER:
-        raise ValueError(f"order must be 0..{MAX_ORDER}")
-    uu = np.asarray(u, dtype=float)
-    inside = (uu > 0.0) & (uu < 1.0)
-    out = np.where(uu >= 1.0, 1.0 if order == 0 else 0.0, 0.0)
-    out = np.where(inside, _SMOOTHSTEP_DERIVS[order](np.clip(uu, 0.0, 1.0)), out)
-    return np.asarray(out, dtype=float)
 
 
 @dataclass(frozen=True)
