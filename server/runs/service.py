@@ -201,6 +201,22 @@ def abort_run(session: Session, run_id: int, reason: str = "aborted by operator"
     return run
 
 
+# What a retry takes over unchanged from the attempt it repeats (JSON columns are copied apart).
+_RUN_SPEC_COLUMNS = (
+    "rig_id",
+    "reference_id",
+    "campaign_id",
+    "block_id",
+    "repetition",
+    "controller_kind",
+    "priority",
+    "reference_duration_s",
+    "fit_id",
+    "rear_fit_id",
+    "recording_id",
+)
+
+
 def retry_of(session: Session, run: Run, now: datetime) -> Run | None:
     """A new queued attempt of an interrupted sim-rig run, or None when the policy forbids one.
 
@@ -215,27 +231,18 @@ def retry_of(session: Session, run: Run, now: datetime) -> Run | None:
         return None
     if run.retried_by_id is not None:
         return None
+    spec = {column: getattr(run, column) for column in _RUN_SPEC_COLUMNS}
     retry = Run(
-        rig_id=run.rig_id,
-        reference_id=run.reference_id,
-        campaign_id=run.campaign_id,
-        block_id=run.block_id,
-        repetition=run.repetition,
-        controller_kind=run.controller_kind,
+        **spec,
         gains=dict(run.gains),
         limit_overrides=dict(run.limit_overrides),
         limits=dict(run.limits),
-        priority=run.priority,
         state="queued",
         attempt=run.attempt + 1,
         retry_of_id=run.id,
         not_before=now + timedelta(seconds=settings.retry_backoff_s * 2 ** (run.attempt - 1)),
         created_at=now,
         abort_requested=False,
-        reference_duration_s=run.reference_duration_s,
-        fit_id=run.fit_id,
-        rear_fit_id=run.rear_fit_id,
-        recording_id=run.recording_id,
         server_version=__version__,
     )
     session.add(retry)
