@@ -20,7 +20,16 @@ class Settings(BaseSettings):
     )
     host: str = "127.0.0.1"
     port: int = 8000
-    max_upload_bytes: int = Field(default=512 * 1024 * 1024, description="Largest accepted upload [bytes]")
+    max_upload_bytes: int = Field(
+        default=512 * 1024 * 1024,
+        ge=0,
+        description="Largest accepted file upload (recording, result) [bytes]",
+    )
+    max_json_bytes: int = Field(
+        default=8 * 1024 * 1024,
+        ge=0,
+        description="Largest accepted request body of any other endpoint [bytes]",
+    )
     sqlite_busy_timeout_ms: int = 30_000
     lease_seconds: float = Field(
         default=15.0, description="Run lease length; a worker must heartbeat within it"

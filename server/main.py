@@ -12,6 +12,7 @@ from fastapi.staticfiles import StaticFiles
 from sqlalchemy import text
 
 from server import __version__
+from server.body_limit import BodySizeLimit
 from server.db import SessionDep
 from server.errors import install_error_handlers
 
@@ -43,6 +44,7 @@ def create_app() -> FastAPI:
         description="Road recordings to rig-safe references, runs, campaigns and reports. All quantities SI.",
     )
     install_error_handlers(app)
+    app.add_middleware(BodySizeLimit)
     app.include_router(health_router, prefix="/api")
     for name in DOMAINS:
         try:

@@ -12,7 +12,7 @@ from fastapi.responses import FileResponse, StreamingResponse
 from pydantic import ValidationError
 from starlette.background import BackgroundTask
 
-from server.config import get_settings
+from server.body_limit import upload_endpoint
 from server.db import SessionDep, new_session
 from server.errors import BadInput
 from server.ids import DbId, PageDep, Text
@@ -110,9 +110,10 @@ def _read(rec: Any) -> RecordingRead:
 
 
 @router.post("", status_code=201, response_model=RecordingRead, openapi_extra=_CREATE_FORM_SCHEMA)
+@upload_endpoint
 async def create_recording(request: Request, session: SessionDep) -> RecordingRead:
     """Upload a recording (multipart ``file`` + metadata fields). 409 with ``existing_id`` for a re-upload."""
-    form: UploadForm = await read_multipart_upload(request, get_settings().max_upload_bytes)
+    form: UploadForm = await read_multipart_upload(request)
     try:
         meta = _create_fields(form.fields)
         assert form.file is not None

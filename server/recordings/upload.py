@@ -1,5 +1,6 @@
-"""Streaming multipart upload: count bytes as they arrive (413 past the limit, with or without
-Content-Length), write the file part to an anonymous temporary file and hash it, collect small form fields.
+"""Streaming multipart upload: write the file part to an anonymous temporary file as it arrives and
+hash it, collect small form fields. The size cap (413 with or without Content-Length) is
+`server.body_limit`'s: routes reading uploads with this are marked `@upload_endpoint`.
 
 The client's file name is kept only as text (its extension picks the reader); it never
 becomes a path.
@@ -17,7 +18,7 @@ from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
 from starlette.requests import ClientDisconnect, Request
 
-from server.errors import BadInput, PayloadTooLarge, UnsupportedMedia
+from server.errors import BadInput, UnsupportedMedia
 
 MAX_FIELD_BYTES = 64 * 1024
 MAX_FIELDS = 50
@@ -137,19 +138,16 @@ class _Collector:
             self.file = None
 
 
-async def read_multipart_upload(request: Request, max_bytes: int) -> UploadForm:
+async def read_multipart_upload(request: Request) -> UploadForm:
     """Parse a ``multipart/form-data`` body as it streams in.
 
-    Raises PayloadTooLarge (413) as soon as more than ``max_bytes`` arrived (Content-Length
-    is only used to refuse early, never trusted), UnsupportedMedia (415) for another content
-    type, BadInput (422) for a malformed body or an interrupted upload.
+    Raises UnsupportedMedia (415) for another content type, BadInput (422) for a malformed body
+    or an interrupted upload; the body cap's 413 (`server.body_limit.BodyTooLarge`) passes through,
+    and every spooled byte is discarded on any failure.
     """
     ctype, options = parse_options_header(request.headers.get("content-type", ""))
     if ctype != b"multipart/form-data" or not options.get(b"boundary"):
         raise UnsupportedMedia("expected a multipart/form-data body with a 'file' part")
-    declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > max_bytes:
-        raise PayloadTooLarge(f"upload of {int(declared)} bytes exceeds the limit of {max_bytes} bytes")
     collector = _Collector()
     callbacks = {
         name: getattr(collector, name)
@@ -164,12 +162,8 @@ async def read_multipart_upload(request: Request, max_bytes: int) -> UploadForm:
         )
     }
     parser = MultipartParser(options[b"boundary"], callbacks)  # type: ignore[arg-type]
-    received = 0
     try:
         async for chunk in request.stream():
-            received += len(chunk)
-            if received > max_bytes:
-                raise PayloadTooLarge(f"upload exceeds the limit of {max_bytes} bytes")
             if chunk:
                 parser.write(chunk)
         parser.finalize()

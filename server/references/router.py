@@ -9,7 +9,7 @@ from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
-from server.config import get_settings
+from server.body_limit import upload_endpoint
 from server.db import SessionDep
 from server.errors import BadInput
 from server.ids import MAX_DB_INT, DbId, DbIdFilter, PageDep
@@ -67,11 +67,12 @@ def create_reference(body: ReferenceCreate, session: SessionDep) -> ReferenceRea
 
 
 @router.post("/upload", status_code=201, response_model=ReferenceRead, openapi_extra=_UPLOAD_SCHEMA)
+@upload_endpoint
 async def upload_reference(request: Request, session: SessionDep) -> ReferenceRead:
     """A displacement CSV made elsewhere (t [s], x_front [m], x_rear [m]), shaped like any other reference."""
     from server.recordings.upload import read_multipart_upload
 
-    form = await read_multipart_upload(request, get_settings().max_upload_bytes)
+    form = await read_multipart_upload(request)
     try:
         if form.file is None:
             raise BadInput("no 'file' part in the upload")
