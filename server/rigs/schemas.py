@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from server.ids import Text, refuse_nul
+from server.rigs.plant_options import plant_problems
 from server.signal.envelope import Hydraulics
 
 _HYDRAULICS = Hydraulics()
@@ -115,10 +116,27 @@ def _check_scalars(value: dict[str, PlantValue] | None) -> dict[str, PlantValue]
     return value
 
 
+def _check_plant(value: dict[str, PlantValue] | None) -> dict[str, PlantValue] | None:
+    problems = plant_problems(dict(value)) if value else []
+    if problems:
+        raise ValueError("; ".join(problems))
+    return value
+
+
+def _check_imperfections(value: dict[str, PlantValue] | None) -> dict[str, PlantValue] | None:
+    """Imperfections may also set plant parameters (the simulator merges them): those get their ranges."""
+    problems = plant_problems(dict(value), where="imperfections", only_known=True) if value else []
+    if problems:
+        raise ValueError("; ".join(problems))
+    return value
+
+
 LinkAddress = Annotated[Text | None, AfterValidator(_check_address)]
 PlantOptions = Annotated[
     dict[str, PlantValue] | None, AfterValidator(_check_scalars), AfterValidator(refuse_nul)
 ]
+PlantFields = Annotated[PlantOptions, AfterValidator(_check_plant)]
+ImperfectionOptions = Annotated[PlantOptions, AfterValidator(_check_imperfections)]
 
 
 class RigCreate(BaseModel):
@@ -129,12 +147,15 @@ class RigCreate(BaseModel):
     description: Text = Field(default="", max_length=2000)
     geometry: RigGeometry = Field(default_factory=lambda: RigGeometry())
     limits: RigLimits = Field(default_factory=lambda: RigLimits())
-    plant: PlantOptions = Field(
-        default=None, description="sim only: true plant parameters for the simulator (SI), passed through"
-    )
-    imperfections: PlantOptions = Field(
+    plant: PlantFields = Field(
         default=None,
-        description="sim only: e.g. bulk_modulus_factor, valve_gain_factor, seed; passed through",
+        description="sim only: true plant parameters for the simulator (SI): fields of "
+        "rig_worker.plant.params.PlantParams, each within its physical range (server/rigs/plant_options.py)",
+    )
+    imperfections: ImperfectionOptions = Field(
+        default=None,
+        description="sim only: e.g. bulk_modulus_factor, valve_gain_factor, seed, a sensor fault; "
+        "plant parameters among them are range-checked like `plant`",
     )
     link_address: LinkAddress = Field(default=None, description="udp only: rig link address host:port")
 
@@ -176,8 +197,8 @@ class RigUpdate(BaseModel):
     description: Text | None = Field(default=None, max_length=2000)
     geometry: RigGeometry | None = None
     limits: RigLimits | None = None
-    plant: PlantOptions = None
-    imperfections: PlantOptions = None
+    plant: PlantFields = None
+    imperfections: ImperfectionOptions = None
     link_address: LinkAddress = None
 
 
