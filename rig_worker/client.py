@@ -159,6 +159,19 @@ class WorkerClient:
             fenced=True,
         ).json()
 
+    def release(self, run_id: int, token: str, *, deadline: Callable[[], float]) -> dict[str, Any]:
+        """Hand a claimed, never started run back to the queue. Not stoppable: it is what a
+        stopping worker sends, and without it the run would wait out its lease."""
+        return self._request(
+            "release",
+            "POST",
+            f"/api/runs/{run_id}/release",
+            json={"lease_token": token},
+            deadline=deadline,
+            fenced=True,
+            stoppable=False,
+        ).json()
+
     def heartbeat(
         self, run_id: int, token: str, progress: dict[str, Any] | None, *, deadline: Callable[[], float]
     ) -> dict[str, Any]:

@@ -2,10 +2,11 @@
 
 In the spirit of procrastinate's worker: one main loop on the main thread, a heartbeat in
 its own thread for the run in flight, a stop event set by SIGTERM/SIGINT that leads to a
-graceful fade-out and an upload, and a failed side task (heartbeat, live view) stops the
-worker. The loop never waits on the live view. Lease rules (docs/worker-protocol.md): a
-409 or a lease that could not be renewed in time stops driving at once (fade) and nothing
-is uploaded; transport errors and 5xx are retried until the lease would be lost.
+graceful fade-out and an upload (or, for a run claimed but not yet started, its release back
+to the queue), and a failed side task (heartbeat, live view) stops the worker. The loop
+never waits on the live view. Lease rules (docs/worker-protocol.md): a 409 or a lease that
+could not be renewed in time stops driving at once (fade) and nothing is uploaded; transport
+errors and 5xx are retried until the lease would be lost.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ class WorkerConfig:
 @dataclass(frozen=True)
 class RunOutcome:
     run_id: int
-    status: str  # completed | failed | aborted | lease_lost
+    status: str  # completed | failed | aborted | lease_lost | released (back to the queue, never started)
     reason: str
     uploaded: bool
 
@@ -312,18 +313,19 @@ class Worker:
         for key in ("geometry", "limits", "plant", "imperfections"):
             if claim.get(key) is not None:
                 rig[key] = claim[key]
+        if self.stop_event.is_set():
+            return self._release(run_id, token, lease, heartbeat)
         prepared = self._prepare(claim, run_id, rig, lease)
+        if self.stop_event.is_set():  # a refusal now may just be the stop (a download given up)
+            if not isinstance(prepared, str):
+                prepared[0].close()
+            return self._release(run_id, token, lease, heartbeat)
         if isinstance(prepared, str):  # refused before the rig moved
             return self._finish(
                 run_id, token, lease, heartbeat, "failed", prepared, [], _empty_recording(), {}
             )
         session, spec = prepared
         try:
-            if self.stop_event.is_set():
-                reason = f"worker stopped before the run started ({self.stop_reason}); the rig never moved"
-                return self._finish(
-                    run_id, token, lease, heartbeat, "aborted", reason, [], _empty_recording(), {}
-                )
             if heartbeat.abort_requested.is_set():
                 reason = "operator abort before the run started; the rig never moved"
                 return self._finish(
@@ -355,6 +357,32 @@ class Worker:
             )
         finally:
             session.close()
+
+    def _release(self, run_id: int, token: str, lease: _LeaseClock, heartbeat: _Heartbeat) -> RunOutcome:
+        """Stopping before the run started: hand it back to the queue (no retry is counted). A server
+        without the release call gets the run ended `aborted` instead, as before it had one."""
+        heartbeat.finished.set()  # a heartbeat after the release would only meet a 409
+        heartbeat.join(timeout=5.0)
+        if heartbeat.lease_lost.is_set():
+            return RunOutcome(run_id, "lease_lost", heartbeat.lease_lost_reason, False)
+        why = self.stop_reason or "stop requested"
+        try:
+            self.client.release(run_id, token, deadline=lease.deadline)
+        except LeaseLostError as exc:
+            log.warning("run %s: release refused, lease lost: %s", run_id, exc.detail)
+            return RunOutcome(run_id, "lease_lost", f"release refused: {exc.detail}", False)
+        except GaveUp as exc:  # the lease runs out and the server interrupts (and retries) the run
+            log.warning("run %s: release gave up: %s", run_id, exc)
+            return RunOutcome(run_id, "lease_lost", str(exc), False)
+        except ApiError as exc:
+            log.warning("run %s: release refused (%s); ending it aborted instead", run_id, exc)
+            reason = f"worker stopped before the run started ({why}); the rig never moved"
+            return self._finish(
+                run_id, token, lease, heartbeat, "aborted", reason, [], _empty_recording(), {}
+            )
+        log.info("run %s released back to the queue before it started (%s)", run_id, why)
+        self.on_event("released", {"run_id": run_id})
+        return RunOutcome(run_id, "released", f"released to the queue before it started ({why})", False)
 
     def _prepare(
         self, claim: dict[str, Any], run_id: int, rig: dict[str, Any], lease: _LeaseClock
@@ -522,6 +550,13 @@ class Worker:
             log.warning("run %s: upload gave up: %s", run_id, exc)
             return RunOutcome(run_id, "lease_lost", str(exc), False)
         except ApiError as exc:
+            if status == "completed" and exc.status == 422:
+                # the recording contradicts `completed` (no ticks, non-finite feedback): keep it, as failed
+                log.error("run %s: server refused the result as completed: %s", run_id, exc.detail)
+                why = f"the server refused the result as completed: {exc.detail}"
+                return self._finish(
+                    run_id, token, lease, heartbeat, "failed", why, events, recording, metrics
+                )
             log.error("run %s: upload refused: %s", run_id, exc)
             return RunOutcome(run_id, status, f"upload refused: {exc}", False)
         self.on_event("uploaded", {"run_id": run_id, "status": status, "reason": reason})

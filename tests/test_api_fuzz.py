@@ -228,7 +228,17 @@ def map_body(context: Any, body: Any) -> Any:
 
 
 # Operations that change or consume the seeded objects get objects of their own.
-_MUTATING_SUFFIXES = ("/abort", "/cancel", "/pause", "/resume", "/start", "/heartbeat", "/result", "/claim")
+_MUTATING_SUFFIXES = (
+    "/abort",
+    "/cancel",
+    "/pause",
+    "/resume",
+    "/start",
+    "/release",
+    "/heartbeat",
+    "/result",
+    "/claim",
+)
 
 
 def _mutates(label: str) -> bool:

@@ -1,4 +1,4 @@
-"""HTTP routes of the worker protocol (docs/worker-protocol.md): register, claim, start, heartbeat, result."""
+"""HTTP routes of the worker protocol (docs/worker-protocol.md): register, claim, start, release, heartbeat, result."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, Response, UploadFile
 from pydantic import ValidationError
 
-from server.config import get_settings
+from server.body_limit import upload_endpoint
 from server.db import SessionDep
-from server.errors import BadInput, PayloadTooLarge
+from server.errors import BadInput
 from server.ids import DbId
 from server.runs.schemas import RunRead
 from server.runs.service import to_read as run_read
@@ -49,6 +49,13 @@ def start(run_id: DbId, body: LeaseBody, session: SessionDep) -> RunRead:
     return run_read(service.start(session, run_id, body.lease_token), result=False)
 
 
+@router.post("/runs/{run_id}/release", response_model=RunRead)
+def release(run_id: DbId, body: LeaseBody, session: SessionDep) -> RunRead:
+    """A claimed run that never started goes back to the queue (no retry counted); 409 once it started
+    or when the lease is lost. A run whose abort was requested ends `aborted` instead."""
+    return run_read(service.release(session, run_id, body.lease_token), result=False)
+
+
 @router.post("/runs/{run_id}/heartbeat", response_model=HeartbeatResponse)
 def heartbeat(run_id: DbId, body: HeartbeatBody, session: SessionDep) -> HeartbeatResponse:
     """Extends the lease; 409 when the lease is lost (the worker must fade out and not upload)."""
@@ -56,6 +63,7 @@ def heartbeat(run_id: DbId, body: HeartbeatBody, session: SessionDep) -> Heartbe
 
 
 @router.post("/runs/{run_id}/result", response_model=ResultAccepted)
+@upload_endpoint
 def result(
     run_id: DbId,
     session: SessionDep,
@@ -68,10 +76,8 @@ def result(
         raise BadInput(f"meta is not valid JSON: {exc}") from None
     except ValidationError as exc:
         raise BadInput(f"meta: {_first_error(exc)}") from None
-    limit = get_settings().max_upload_bytes
-    data = recording.file.read(limit + 1)
-    if len(data) > limit:
-        raise PayloadTooLarge(f"recording exceeds the upload limit of {limit} bytes")
+    # the whole body is capped at max_upload_bytes (@upload_endpoint), so the file part is too
+    data = recording.file.read()
     return service.submit_result(session, run_id, service.Upload(meta=parsed, recording=data))
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from server.ids import DbInt, Text
 from server.rigs.schemas import PlantValue, RigKind, RigLimits, RigRead
@@ -20,6 +20,13 @@ class WorkerRegister(BaseModel):
     hostname: Text = Field(default="", max_length=255)
     pid: DbInt | None = None
     software_version: Text = Field(default="", max_length=100)
+
+    @field_validator("rig_name")
+    @classmethod
+    def _strip_rig_name(cls, v: str) -> str:
+        if not v.strip():  # stripped, as rig names are stored (RigCreate)
+            raise ValueError("rig_name must not be blank")
+        return v.strip()
 
 
 class WorkerRegistered(BaseModel):

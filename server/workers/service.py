@@ -1,4 +1,4 @@
-"""Worker protocol logic: register, claim (lease), start, heartbeat, fenced result upload."""
+"""Worker protocol logic: register, claim (lease), start, release, heartbeat, fenced result upload."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import zipfile
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
+import numpy as np
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -163,6 +164,33 @@ def start(session: Session, run_id: int, lease_token: str) -> Run:
     return run
 
 
+RELEASED_AFTER_ABORT_REASON = "aborted by operator (the worker released the run before it started)"
+
+
+def release(session: Session, run_id: int, lease_token: str) -> Run:
+    """Hand a claimed run that never started back to the queue; fenced like start and heartbeat.
+
+    Not an attempt: `attempt` stays, no retry row is made, and the run keeps its place in the
+    queue (creation time). A run the operator asked to abort ends `aborted` instead of going
+    back. A run that already started is 409: the rig moved, so it must fade out and upload.
+    """
+    now = utcnow()
+    run = fenced_run(session, run_id, lease_token, now)
+    if run.state != "claimed":
+        raise Conflict(
+            f"run {run_id} is {run.state}: only a claimed run that never started can be released "
+            "(fade out and upload the result instead)"
+        )
+    if run.abort_requested:
+        transition(run, "aborted", now, RELEASED_AFTER_ABORT_REASON)
+        session.flush()
+        after_terminal(session, run, now)
+        return run
+    transition(run, "queued", now)
+    session.flush()
+    return run
+
+
 def heartbeat(
     session: Session, run_id: int, lease_token: str, progress: RunProgress | None
 ) -> HeartbeatResponse:
@@ -197,6 +225,34 @@ def _is_deflated_zip(data: bytes) -> bool:
         return False
 
 
+# Channels the supervisor checks every tick: a completed run has finite values in all of them.
+_SUPERVISED_CHANNELS = ("ref_x_m", "x_m", "u_v")
+
+
+def completed_recording_problem(recording: RunRecording) -> str | None:
+    """Why `recording` cannot be the result of a run that played its whole reference, or None.
+
+    A failed or aborted run may end with non-finite samples (the broken transducer it tripped
+    on is evidence worth keeping) or hold none at all (refused before it moved). A completed
+    run recorded ticks, and finite ones: the supervisor trips on non-finite feedback or command.
+    """
+    if recording.n == 0:
+        return (
+            "a completed run must hold its recorded ticks, this one has none (N = 0); "
+            "report failed or aborted with the reason"
+        )
+    for name in _SUPERVISED_CHANNELS:
+        bad = np.flatnonzero(~np.isfinite(getattr(recording, name)).all(axis=1))
+        if bad.size:
+            k = int(bad[0])
+            return (
+                f"a completed run cannot hold non-finite samples: {name} at tick {k} "
+                f"(t = {recording.t_s[k]:.6g} s); the supervisor trips on those, "
+                "report failed with the trip"
+            )
+    return None
+
+
 def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccepted:
     """Store the recording, events and report and end the run, all in this transaction.
 
@@ -215,6 +271,10 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
         recording = RunRecording.from_npz_bytes(upload.recording)
     except ValueError as exc:
         raise BadInput(f"recording: {exc}") from None
+    if upload.meta.status == "completed":
+        problem = completed_recording_problem(recording)
+        if problem:
+            raise BadInput(f"recording: {problem}")
     report, summary = compute_run_report(recording, upload.meta)
     stored = upload.recording if _is_deflated_zip(upload.recording) else recording.to_npz_bytes()
 
@@ -250,6 +310,8 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
     reason = upload.meta.reason
     if upload.meta.status == "aborted" and not reason:
         reason = "aborted by operator" if run.abort_requested else "aborted by the worker"
+    elif upload.meta.status == "failed" and not reason:
+        reason = "failed (the worker gave no reason)"
     if upload.meta.status == "completed":
         run.progress = {**(run.progress or {}), "fraction": 1.0, "eta_s": 0.0}
     transition(run, upload.meta.status, now, reason)

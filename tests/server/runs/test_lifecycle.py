@@ -15,6 +15,7 @@ from tests.server.runs.lab import Lab, make_reference
 EXPECTED_LEGAL = {
     ("queued", "claimed"),
     ("queued", "aborted"),
+    ("claimed", "queued"),  # released before start
     ("claimed", "running"),
     ("claimed", "failed"),
     ("claimed", "aborted"),
@@ -28,11 +29,17 @@ EXPECTED_LEGAL = {
 
 @pytest.mark.parametrize(("current", "new"), list(itertools.product(RUN_STATES, RUN_STATES)))
 def test_transition_table(current: str, new: str) -> None:
-    run = Run(id=1, state=current, lease_expires_at=utcnow())
+    run = Run(
+        id=1, state=current, lease_expires_at=utcnow(), lease_token="t", claimed_at=utcnow(), worker_id=3
+    )
     if (current, new) in EXPECTED_LEGAL:
         now = utcnow()
         transition(run, new, now, "why")
         assert run.state == new
+        if new == "queued":  # back in the queue the claim is forgotten
+            assert (run.lease_token, run.lease_expires_at, run.claimed_at, run.worker_id) == (None,) * 4
+            assert run.finished_at is None and run.terminal_reason is None
+            return
         stamp = {"claimed": run.claimed_at, "running": run.started_at}.get(new, run.finished_at)
         assert stamp == now
         if new in TERMINAL_STATES:

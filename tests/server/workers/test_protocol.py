@@ -193,3 +193,12 @@ def test_non_finite_live_metrics_are_stored_as_null(client) -> None:
         f"/api/runs/{run['id']}/heartbeat", content=nan_fraction, headers={"content-type": "application/json"}
     )
     assert r.status_code == 422
+
+
+def test_register_refuses_a_blank_rig_name_and_strips_the_others(client) -> None:
+    for blank in ("\t", "   ", "\n "):
+        r = client.post("/api/workers/register", json={"rig_name": blank, "rig_kind": "sim"})
+        assert r.status_code == 422 and "rig_name" in r.text, blank
+    r = client.post("/api/workers/register", json={"rig_name": "  sim-padded ", "rig_kind": "sim"})
+    assert r.status_code == 201 and r.json()["rig"]["name"] == "sim-padded"
+    assert client.get("/api/rigs").json()["total"] == 1
