@@ -75,6 +75,13 @@ def write_rpc3(channels: list[ParsedChannel], *, data_type: str = "float") -> Pa
     common_time_base(channels)
     if any(ch.time_s is not None for ch in channels):
         raise BadInput("RPC III needs uniformly sampled channels; upload with resample=true to get them")
+    for ch in channels:  # RPC III readers (ours included) refuse NaN/inf; CSV carries them as written
+        bad = np.flatnonzero(~np.isfinite(ch.samples))
+        if bad.size:
+            raise BadInput(
+                f"RPC III cannot carry non-finite samples: channel '{ch.name}' is {ch.samples[bad[0]]} "
+                f"at sample {bad[0]} ({bad.size} such samples); download CSV instead"
+            )
     if data_type not in ("float", "int16"):
         raise BadInput("rpc3 data_type must be 'float' or 'int16'")
     rpc3_impl.progressbar = False  # rpc3-file prints a tqdm bar to stderr otherwise
