@@ -31,7 +31,7 @@ def _pressure_alpha(p: np.ndarray, dt: float) -> float:
     return 1.0 if tau <= 0.0 else 1.0 - np.exp(-dt / tau)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _measure(
     y: np.ndarray, p: np.ndarray, alpha: float, pfilt: np.ndarray, noise: np.ndarray, meas: np.ndarray
 ) -> None:

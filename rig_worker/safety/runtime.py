@@ -267,7 +267,7 @@ def _latch(
         state[S_MODE] = MODE_NULLED
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shape_reference(
     state: np.ndarray, limits: np.ndarray, t: float, hold_m: np.ndarray, ref: np.ndarray
 ) -> None:
@@ -290,7 +290,7 @@ def shape_reference(
         state[S_MODE] = MODE_FADED
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _check_feedback(
     state: np.ndarray, limits: np.ndarray, t: float, i: int, ref: np.ndarray, meas: np.ndarray
 ) -> None:
@@ -332,7 +332,7 @@ def _check_feedback(
     state[S_LAST_REF_X + i] = ref[i, 0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _check_tracking(
     state: np.ndarray, limits: np.ndarray, t: float, i: int, ref: np.ndarray, meas: np.ndarray, u: np.ndarray
 ) -> None:
@@ -359,7 +359,7 @@ def _check_tracking(
         state[S_SAT_T0 + i] = -1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def check_and_limit(
     state: np.ndarray, limits: np.ndarray, t: float, ref: np.ndarray, meas: np.ndarray, u: np.ndarray
 ) -> int:

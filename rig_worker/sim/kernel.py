@@ -4,16 +4,28 @@ One numba kernel advances up to N loop ticks of the two-actuator rig, following 
 contract of `rig_worker.safety.runtime` exactly, and records the channels of a run. It stops
 early when the supervisor ends the run (MODE_NULLED / MODE_FADED) or the loop becomes
 numerically unstable (non-finite command or plant state), returning how far it got.
+
+Speed: numba reference-counts every array a compiled function receives (an atomic increment
+and decrement per array per call, which also stalls the pipeline). Its pruning pass removes
+such pairs only in simple control flow, so the per-tick calls into the supervisor, the
+controllers and the plant kept several dozen of them per tick: about three quarters of the
+loop's time. The tick loop therefore works on borrowed views (`_borrowed`) of arrays that its
+caller owns for the whole call, on which the reference counting is a no-op.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import cast
+
 import numpy as np
 from numba import njit
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from rig_worker.controllers.layout import CS_THETA
 from rig_worker.controllers.step import controller_step
-from rig_worker.plant.model import Y_X, _rk4_tick
+from rig_worker.plant.model import Y_SIZE, Y_X, _rk4_tick, plant_constants
 from rig_worker.plant.params import P_DELAY
 from rig_worker.plant.sensors import _measure, _output, _pressure_alpha
 from rig_worker.safety.runtime import (
@@ -27,6 +39,23 @@ from rig_worker.safety.runtime import (
 STATUS_RUNNING = 0  # all requested ticks done, the run can go on
 STATUS_ENDED = 1  # the supervisor ended the run (trip nulled the valves or the fade finished)
 STATUS_UNSTABLE = 2  # non-finite controller command or plant state: the simulation cannot go on
+
+
+@intrinsic
+def _borrow(typingctx, array):
+    def codegen(context, builder, signature, args):
+        view = cgutils.create_struct_proxy(signature.return_type)(context, builder, value=args[0])
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+
+    return array(array), codegen
+
+
+# The same array without an owner (meminfo NULL): numba's reference counting skips it. Only for
+# arrays a caller keeps alive for as long as the view is used (the tick loop's arguments); the
+# view must never be returned or stored. (The cast gives mypy the call signature njit code sees.)
+_borrowed = cast(Callable[[np.ndarray], np.ndarray], _borrow)
 
 
 @njit(cache=True)
@@ -63,21 +92,64 @@ def _closed_loop_kernel(
     rec_x_true (N, 2) true piston positions at the tick.
     Returns (ticks done, status).
     """
+    # per-tick scratch, owned here while _tick_loop runs
     ref = np.empty((2, 4))
     meas = np.empty((2, 3))
     u = np.empty(2)
     applied = np.empty(2)
-    k = np.zeros((4, y.shape[0]))
-    ytmp = np.zeros(y.shape[0])
-    noise_k = np.empty(noise.shape[1])
+    k = np.zeros((4, Y_SIZE))
+    ytmp = np.zeros(Y_SIZE)
+    return _tick_loop(
+        k0, n_ticks, dt, n_sub, t_s, reference, noise, y, pfilt, udelay, plant, kind, cparams, cstate, sup_state,
+        limits, hold_m, rec_ref, rec_meas, rec_u, rec_theta, rec_x_true, ref, meas, u, applied, k, ytmp,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _tick_loop(
+    k0: int,
+    n_ticks: int,
+    dt: float,
+    n_sub: int,
+    t_s: np.ndarray,
+    reference: np.ndarray,
+    noise: np.ndarray,
+    y: np.ndarray,
+    pfilt: np.ndarray,
+    udelay: np.ndarray,
+    plant: np.ndarray,
+    kind: int,
+    cparams: np.ndarray,
+    cstate: np.ndarray,
+    sup_state: np.ndarray,
+    limits: np.ndarray,
+    hold_m: np.ndarray,
+    rec_ref: np.ndarray,
+    rec_meas: np.ndarray,
+    rec_u: np.ndarray,
+    rec_theta: np.ndarray,
+    rec_x_true: np.ndarray,
+    ref: np.ndarray,
+    meas: np.ndarray,
+    u: np.ndarray,
+    applied: np.ndarray,
+    k: np.ndarray,
+    ytmp: np.ndarray,
+) -> tuple[int, int]:
+    """The loop of `_closed_loop_kernel`; ref (2, 4), meas (2, 3), u (2,), applied (2,), k (4, Y_SIZE), ytmp are scratch."""
+    # the caller owns every array for the whole call: borrow those the per-tick calls receive
+    noise, y, pfilt, plant = _borrowed(noise), _borrowed(y), _borrowed(pfilt), _borrowed(plant)
+    cparams, cstate, sup_state = _borrowed(cparams), _borrowed(cstate), _borrowed(sup_state)
+    limits, hold_m = _borrowed(limits), _borrowed(hold_m)
+    ref, meas, u, applied = _borrowed(ref), _borrowed(meas), _borrowed(u), _borrowed(applied)
+    k, ytmp = _borrowed(k), _borrowed(ytmp)
     delay = int(plant[P_DELAY])
     alpha = _pressure_alpha(plant, dt)
+    c = plant_constants(plant)
     for n in range(n_ticks):
         kk = k0 + n
         t = t_s[kk]
-        for j in range(noise.shape[1]):
-            noise_k[j] = noise[n, j]
-        _measure(y, plant, alpha, pfilt, noise_k, meas)
+        _measure(y, plant, alpha, pfilt, noise[n], meas)
         for i in range(2):
             for j in range(4):
                 ref[i, j] = reference[kk, i, j]
@@ -105,8 +177,8 @@ def _closed_loop_kernel(
                 udelay[d, i] = udelay[d + 1, i]
         if unstable:
             return n + 1, STATUS_UNSTABLE
-        _rk4_tick(y, applied, plant, dt, n_sub, k, ytmp)
-        for j in range(y.shape[0]):
+        _rk4_tick(y, applied, c, dt, n_sub, k, ytmp)
+        for j in range(Y_SIZE):
             if not np.isfinite(y[j]):
                 return n + 1, STATUS_UNSTABLE
         mode = sup_state[S_MODE]
