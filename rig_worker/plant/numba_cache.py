@@ -19,7 +19,7 @@ from pathlib import Path
 _ROOT = Path(__file__).resolve().parent.parent  # rig_worker/
 _SOURCES = ("plant", "controllers", "sim", "safety")  # packages whose source the loop compiles in
 _CACHED = ("plant", "controllers", "sim")  # packages whose cache entries hold callers across files
-_STAMP = _ROOT / "plant" / "__pycache__" / "compiled-loop-sources.sha256"
+_STAMP_NAME = "compiled-loop-sources.sha256"  # kept in the plant package's cache directory
 
 
 def sources_fingerprint() -> str:
@@ -32,18 +32,30 @@ def sources_fingerprint() -> str:
     return h.hexdigest()
 
 
+def _cache_dir(pkg: str) -> Path:
+    """Where numba keeps the cache of `pkg`: beside the source, or under NUMBA_CACHE_DIR when that
+    is set (numba's user-provided locator: <dir>/<package>_<sha1 of the package path>)."""
+    from numba import config
+
+    pkg_dir = _ROOT / pkg
+    if config.CACHE_DIR:
+        return Path(config.CACHE_DIR) / f"{pkg}_{hashlib.sha1(str(pkg_dir).encode()).hexdigest()}"
+    return pkg_dir / "__pycache__"
+
+
 def invalidate_if_sources_changed() -> bool:
     """Delete stale numba cache files of the loop's packages; True if it did."""
     try:
         current = sources_fingerprint()
-        recorded = _STAMP.read_text().strip() if _STAMP.is_file() else ""
+        stamp = _cache_dir("plant") / _STAMP_NAME
+        recorded = stamp.read_text().strip() if stamp.is_file() else ""
         if recorded == current:
             return False
         for pkg in _CACHED:
-            for f in (_ROOT / pkg / "__pycache__").glob("*.nb[ic]"):
+            for f in _cache_dir(pkg).glob("*.nb[ic]"):
                 f.unlink(missing_ok=True)
-        _STAMP.parent.mkdir(parents=True, exist_ok=True)
-        _STAMP.write_text(current + "\n")
+        stamp.parent.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(current + "\n")
         return True
     except OSError:  # read-only install: numba falls back to compiling in memory anyway
         return False
