@@ -38,8 +38,9 @@ def _cache_dir(pkg: str) -> Path:
     from numba import config
 
     pkg_dir = _ROOT / pkg
-    if config.CACHE_DIR:
-        return Path(config.CACHE_DIR) / f"{pkg}_{hashlib.sha1(str(pkg_dir).encode()).hexdigest()}"
+    custom = getattr(config, "CACHE_DIR", "")  # set from NUMBA_CACHE_DIR at import (untyped module)
+    if custom:
+        return Path(custom) / f"{pkg}_{hashlib.sha1(str(pkg_dir).encode()).hexdigest()}"
     return pkg_dir / "__pycache__"
 
 
