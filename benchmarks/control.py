@@ -9,7 +9,8 @@ References (never used for tuning):
                   wheelbase / speed, same scaling.
 Rigs: default imperfections and bike; "nominal" (true = nominal parameters) and "mismatched"
 (bulk modulus x0.7, valve gain x1.2). Table-3 metrics per controller and actuator, estimates
-f1, f3 at the end vs the truth, simulated seconds per wall second; then the integration error
+f1, f3 at the end vs the truth (the identifier's where it is on), the f1, f3 / nominal the law
+itself ended with, simulated seconds per wall second; then the integration error
 of the fixed-step RK4 against solve_ivp (Radau, rtol 1e-10) on a 0.3 s closed-loop segment.
 
     .venv/bin/python benchmarks/control.py [--json] [--quick]
@@ -39,7 +40,7 @@ from server.signal.tracking import recording_metrics  # noqa: E402
 
 BELGIAN = ROOT.parent / "shared" / "data" / "belgian-block-rpc3" / "belgian_block_20kph_pass02.rsp"
 LF_CHANNEL = "WFT1@LF_Z_Acceler.RN_1"
-CONTROLLERS = ("pid", "backstepping", "adaptive", "adaptive-extended", "paper-gains")
+CONTROLLERS = ("pid", "backstepping", "adaptive", "adaptive-identified", "adaptive-extended", "paper-gains")
 RIGS = {"nominal": (1.0, 1.0), "mismatched": (0.7, 1.2)}
 
 
@@ -81,6 +82,7 @@ def run_case(ref: Any, rig: str, controller: str) -> dict[str, Any]:
         if spec.theta_names:
             d["f1_error_pct"] = 100 * (res.theta_final[i, 0] / res.recording.theta_true[i, 0] - 1)
             d["f3_error_pct"] = 100 * (res.theta_final[i, 2] / res.recording.theta_true[i, 2] - 1)
+            d["law_f1_f3"] = [float(res.law_theta_final[i, 0]), float(res.law_theta_final[i, 2])]
         row[a] = d
     return row
 
@@ -151,7 +153,7 @@ def main() -> int:
     for case in refs:
         for rig in RIGS:
             pick = {r["controller"]: r for r in rows if r["case"] == case and r["rig"] == rig}
-            for ctl in ("adaptive", "adaptive-extended", "backstepping"):
+            for ctl in ("adaptive", "adaptive-identified", "adaptive-extended", "backstepping"):
                 if pick[ctl]["status"] != "completed":
                     summary.append(
                         {"case": case, "rig": rig, "controller": ctl, "improvement_vs_pid_pct": None}
@@ -179,7 +181,7 @@ def _print(result: dict[str, Any]) -> None:
             + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in info.items())
         )
     print()
-    hdr = f"{'case':<16} {'rig':<10} {'controller':<19} {'act':<5} {'RMSE mm':>8} {'max|e| mm':>9} {'std mm':>7} {'u_rms V':>7} {'rel':>6} {'f1 err%':>8} {'f3 err%':>8} {'x RT':>6}  status"
+    hdr = f"{'case':<16} {'rig':<10} {'controller':<19} {'act':<5} {'RMSE mm':>8} {'max|e| mm':>9} {'std mm':>7} {'u_rms V':>7} {'rel':>6} {'f1 err%':>8} {'f3 err%':>8} {'law f1,f3':>10} {'x RT':>6}  status"
     print(hdr)
     print("-" * len(hdr))
     for r in result["rows"]:
@@ -187,8 +189,9 @@ def _print(result: dict[str, Any]) -> None:
             m = r[a]
             f1 = f"{m['f1_error_pct']:8.1f}" if "f1_error_pct" in m else f"{'-':>8}"
             f3 = f"{m['f3_error_pct']:8.1f}" if "f3_error_pct" in m else f"{'-':>8}"
+            law = f"{m['law_f1_f3'][0]:5.2f},{m['law_f1_f3'][1]:4.2f}" if "law_f1_f3" in m else f"{'-':>10}"
             print(f"{r['case']:<16} {r['rig']:<10} {r['controller']:<19} {a:<5} {m['rmse_m'] * 1e3:8.3f} {m['max_error_m'] * 1e3:9.3f} "
-                  f"{m['std_error_m'] * 1e3:7.3f} {m['u_rms_v']:7.3f} {m['relative_rmse']:6.3f} {f1} {f3} {r['realtime_factor']:6.0f}  "
+                  f"{m['std_error_m'] * 1e3:7.3f} {m['u_rms_v']:7.3f} {m['relative_rmse']:6.3f} {f1} {f3} {law:>10} {r['realtime_factor']:6.0f}  "
                   f"{r['status']}" + (f" ({r['reason'][:60]})" if r["reason"] else ""))  # fmt: skip
     print()
     print("RMSE improvement over PID + FF [%] (front, rear):")

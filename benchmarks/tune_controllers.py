@@ -42,7 +42,13 @@ from scipy.optimize import differential_evolution
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from rig_worker.controllers.presets import ADAPTIVE, ADAPTIVE_EXTENDED, BACKSTEPPING, PID  # noqa: E402
+from rig_worker.controllers.presets import (  # noqa: E402
+    ADAPTIVE,
+    ADAPTIVE_EXTENDED,
+    ADAPTIVE_IDENTIFIED,
+    BACKSTEPPING,
+    PID,
+)
 from rig_worker.controllers.spec import ControllerSpec  # noqa: E402
 from rig_worker.plant.params import PlantParams  # noqa: E402
 from rig_worker.sim.road_reference import road_reference  # noqa: E402
@@ -89,6 +95,7 @@ SPACES: dict[str, tuple[ControllerSpec, tuple[Dim, ...]]] = {
     ),
     "backstepping": (BACKSTEPPING, _BS_CORE),
     "adaptive": (ADAPTIVE, _BS_CORE + _GAMMAS),
+    "adaptive-identified": (ADAPTIVE_IDENTIFIED, _BS_CORE + _GAMMAS),
     "adaptive-extended": (ADAPTIVE_EXTENDED, _BS_CORE + (Dim("command_filter_hz", 20.0, 150.0),) + _GAMMAS),
 }
 

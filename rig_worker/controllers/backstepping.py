@@ -27,7 +27,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from rig_worker.controllers.identifier import identifier_step
 from rig_worker.controllers.layout import (
+    BS_ADAPT_VMIN,
     BS_AREA,
     BS_DEADZONE,
     BS_DESIRED,
@@ -50,11 +52,13 @@ from rig_worker.controllers.layout import (
     BS_WOBS,
     BSS_CF,
     BSS_CFD,
+    BSS_CORR,
     BSS_DH,
     BSS_E,
     BSS_F0,
     BSS_UD,
     BSS_VH,
+    BSS_VR2,
     BSS_XH,
     BSS_Z1,
     BSS_Z2,
@@ -63,7 +67,11 @@ from rig_worker.controllers.layout import (
     CS_INIT,
     CS_THETA,
     CS_U_PREV,
+    ID_FEED,
+    ID_ON,
 )
+
+ADAPT_WINDOW_S = 0.5  # averaging time of the reference-velocity excitation gate [s]
 
 
 @njit(cache=True)
@@ -107,6 +115,27 @@ def _backstepping_law(
     return u, e, z1, z2, v_flow, x3, s
 
 
+@njit(cache=True, inline="always")
+def law_theta(p: np.ndarray, s: np.ndarray, j: int) -> float:
+    """The law's normalised f_j (j = 0, 1, 2) for one actuator's params p and state s.
+
+    Identifier off: theta_j, adapted by Eq. 16. Identifier on: theta_j holds the identifier's
+    physical estimate and Eq. 16 adapts a correction c_j (what tracking wants beyond the physics:
+    the law ignores the valve dynamics); the law uses theta_j c_j when the identifier feeds it,
+    c_j alone when it only monitors.
+    """
+    if p[ID_ON] == 0.0:
+        return s[CS_THETA + j]
+    if p[ID_FEED] == 0.0:
+        return s[BSS_CORR + j]
+    return s[CS_THETA + j] * s[BSS_CORR + j]
+
+
+def law_parameters(params: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """(2, 3) normalised f1, f2, f3 the law is using now, per actuator (see `law_theta`)."""
+    return np.array([[law_theta(params[i], state[i], j) for j in range(3)] for i in range(2)])
+
+
 @njit(cache=True)
 def _backstepping_step(p: np.ndarray, s: np.ndarray, ref: np.ndarray, meas: np.ndarray) -> float:
     """One loop tick for one actuator: ref (4,) x, v, a, jerk; meas (3,) x, p_A, p_B. Returns u [V]."""
@@ -127,7 +156,11 @@ def _backstepping_step(p: np.ndarray, s: np.ndarray, ref: np.ndarray, meas: np.n
         s[BSS_CF] = 0.0
         s[BSS_CFD] = 0.0
         s[BSS_UD] = 0.0
+        for j in range(3):
+            s[BSS_CORR + j] = 1.0
     f0 = s[BSS_F0]
+    if p[ID_ON] != 0.0:
+        identifier_step(p, s, xm, pl, s[CS_U_PREV])
     # --- velocity (and load) estimate from the measured position and pressure ---
     w = p[BS_WOBS]
     r = xm - s[BSS_XH]
@@ -143,7 +176,8 @@ def _backstepping_step(p: np.ndarray, s: np.ndarray, ref: np.ndarray, meas: np.n
     load = f0
     if p[BS_DIST] != 0.0 and p[BS_OBS] != 0.0:
         load = f0 - mass * s[BSS_DH]
-    th1, th2, th3 = s[CS_THETA], s[CS_THETA + 1], s[CS_THETA + 2]
+    adapted = BSS_CORR if p[ID_ON] != 0.0 else CS_THETA
+    th1, th2, th3 = law_theta(p, s, 0), law_theta(p, s, 1), law_theta(p, s, 2)
     v_flow = ref[1] if p[BS_DESIRED] != 0.0 else vh
     ud, e, z1, z2, r1, r2, sq = _backstepping_law(
         ref[0], ref[1], ref[2], ref[3], xm, vh, pl, v_flow, load, th1, th2, th3, p
@@ -152,14 +186,18 @@ def _backstepping_step(p: np.ndarray, s: np.ndarray, ref: np.ndarray, meas: np.n
     ud = min(max(ud, -umax), umax)
     # --- adaptation (Eq. 16, normalised), with projection onto the physical bounds ---
     ps = p[BS_PS]
-    if abs(z2) > p[BS_DEADZONE]:
+    # no adaptation while the reference rests (hold, fades, quiet road): without excitation the
+    # gradient law drifts on sensor noise until the loop gain it implies is unstable
+    s[BSS_VR2] += dt / ADAPT_WINDOW_S * (ref[1] * ref[1] - s[BSS_VR2])
+    vmin = p[BS_ADAPT_VMIN]
+    if abs(z2) > p[BS_DEADZONE] and s[BSS_VR2] >= vmin * vmin:
         rr = (r1, r2, sq * ud)
         fn = (p[BS_F1N], p[BS_F2N], p[BS_F3N])
         for j in range(3):
             g = p[BS_G1 + j]
             if g > 0.0:
-                th = s[CS_THETA + j] - dt * g * fn[j] * rr[j] * z2 / (ps * ps)
-                s[CS_THETA + j] = min(max(th, p[BS_LO + j]), p[BS_HI + j])
+                th = s[adapted + j] - dt * g * fn[j] * rr[j] * z2 / (ps * ps)
+                s[adapted + j] = min(max(th, p[BS_LO + j]), p[BS_HI + j])
     s[BSS_E] = e
     s[BSS_Z1] = z1
     s[BSS_Z2] = z2

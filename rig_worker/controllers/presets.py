@@ -56,6 +56,8 @@ BACKSTEPPING = ControllerSpec(
     ),
 )
 
+# the default: the paper's law adapting by Eq. 16 (tuned), with the on-line identifier beside it
+# estimating the physical f1, f2, f3 (it does not feed the law: see docs/simulation.md)
 ADAPTIVE = ControllerSpec(
     name="adaptive",
     kind="backstepping",
@@ -68,6 +70,28 @@ ADAPTIVE = ControllerSpec(
         mass_factor=3.71,
         valve_tau_s=2.84e-3,
         gamma=(0.000317, 0.0, 0.181),
+        identifier=True,
+    ),
+)
+
+# TEMPORARY (removed once nothing refers to it): the default without its monitoring identifier
+ADAPTIVE_GRADIENT = replace(ADAPTIVE, name="adaptive-gradient").with_gains(identifier=False)
+
+# the law fed by the identifier's physical estimates, Eq. 16 adapting corrections of them
+ADAPTIVE_IDENTIFIED = ControllerSpec(
+    name="adaptive-identified",
+    kind="backstepping",
+    backstepping=replace(
+        _PAPER_STRUCTURE,
+        k1_per_s=326.0,
+        k2_per_s=554.0,
+        k3_per_s=495.0,
+        observer_hz=146.0,
+        mass_factor=3.78,
+        valve_tau_s=3.88e-3,
+        gamma=(0.000246, 0.0, 0.000594),
+        identifier=True,
+        identifier_feeds_law=True,
     ),
 )
 
@@ -111,7 +135,16 @@ PAPER_GAINS = ControllerSpec(
 )
 
 PRESETS: dict[str, ControllerSpec] = {
-    s.name: s for s in (ADAPTIVE, BACKSTEPPING, PID, ADAPTIVE_EXTENDED, PAPER_GAINS)
+    s.name: s
+    for s in (
+        ADAPTIVE,
+        ADAPTIVE_IDENTIFIED,
+        ADAPTIVE_GRADIENT,
+        BACKSTEPPING,
+        PID,
+        ADAPTIVE_EXTENDED,
+        PAPER_GAINS,
+    )
 }
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rig_worker.controllers import layout as L
+from rig_worker.controllers.identifier import pack_identifier
 from rig_worker.plant.params import PlantParams
 
 THETA_NAMES = ("f1", "f2", "f3")
@@ -47,9 +48,23 @@ class BacksteppingGains:
     valve_tau_s: float = 0.0  # first-order valve lag compensated (0: off) [s]
     command_filter_hz: float = 60.0  # bandwidth of the command filter differentiating u_d [Hz]
     deadzone_pa: float = 0.0  # |z2| below this does not adapt [Pa]
+    adapt_min_velocity_m_s: float = 5e-3  # Eq. 16 adapts only while the reference's rms velocity exceeds this
     mass_factor: float = 1.0  # M used = factor x (piston + platform + unsprung mass)
     desired_compensation: bool = True  # f1 term and its regressor use x_r' (the paper: the estimated x2)
     reference_lead_s: float = 0.0  # preview of the reference [s], cancels the valve + I/O lag (0: off)
+    # estimates / nominal at the start (a warm start, e.g. from the last run on this rig)
+    theta_initial: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    identifier: bool = False  # on-line RLS identifier of f1, f2, f3 on the filtered pressure equation
+    identifier_feeds_law: bool = False  # True: the law uses its estimates; False: it only monitors
+    identifier_hz: float = 40.0  # bandwidth of the identifier's regression filter H(s) [Hz]
+    identifier_memory_s: float = 30.0  # RLS forgetting time constant [s] (oil warms over minutes)
+    identifier_warmup_s: float = 0.2  # filter settling before the identifier updates [s]
+    identifier_min_velocity_m_s: float = 5e-3  # no update below this filtered piston speed [m/s]
+    # the identifier's valve model (None: the nominal plant's datasheet value), e.g. identified from a
+    # previous run by hydraulic_id.identify_hydraulics (HydraulicIdentification.valve_model())
+    valve_model_freq_hz: float | None = None  # spool natural frequency [Hz]
+    valve_model_zeta: float | None = None  # spool damping ratio [1]
+    valve_model_delay_ticks: int | None = None  # I/O delay [loop ticks]
 
     def __post_init__(self) -> None:
         if self.observer not in ("eso", "diff"):
@@ -57,8 +72,18 @@ class BacksteppingGains:
         for lo, hi in zip(self.theta_lo, self.theta_hi, strict=True):
             if not lo <= 1.0 <= hi:
                 raise ValueError("projection bounds must contain the nominal value 1")
+        for lo, t0, hi in zip(self.theta_lo, self.theta_initial, self.theta_hi, strict=True):
+            if not lo <= t0 <= hi:
+                raise ValueError("initial estimates must lie inside the projection bounds")
         if self.theta_lo[2] <= 0.0:
             raise ValueError("theta_3 lower bound must be > 0 (f3 estimate away from zero)")
+        for name in ("valve_model_freq_hz", "valve_model_zeta"):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive, got {value}")
+        delay = self.valve_model_delay_ticks
+        if delay is not None and (delay != int(delay) or not 0 <= delay <= 8):
+            raise ValueError(f"valve_model_delay_ticks must be an integer in 0..8, got {delay}")
 
 
 @dataclass(frozen=True)
@@ -72,7 +97,8 @@ class ControllerSpec:
 
     @property
     def adaptive(self) -> bool:
-        return self.kind == "backstepping" and any(g > 0 for g in self.backstepping.gamma)
+        g = self.backstepping
+        return self.kind == "backstepping" and (g.identifier or any(v > 0 for v in g.gamma))
 
     @property
     def theta_names(self) -> tuple[str, ...]:
@@ -129,9 +155,29 @@ class ControllerSpec:
             p[L.BS_TAUV] = g.valve_tau_s
             p[L.BS_WCF] = 2 * np.pi * g.command_filter_hz
             p[L.BS_DEADZONE] = g.deadzone_pa
+            p[L.BS_ADAPT_VMIN] = g.adapt_min_velocity_m_s
             p[L.BS_DESIRED] = 1.0 if g.desired_compensation else 0.0
             p[L.CP_LEAD] = g.reference_lead_s
+            state[i, L.CS_THETA : L.CS_THETA + 3] = g.theta_initial
+            if g.identifier:
+                pack_identifier(
+                    p,
+                    dt_s=dt_s,
+                    bandwidth_hz=g.identifier_hz,
+                    memory_s=g.identifier_memory_s,
+                    warmup_s=g.identifier_warmup_s,
+                    min_velocity_m_s=g.identifier_min_velocity_m_s,
+                    valve_freq_hz=_or_nominal(g.valve_model_freq_hz, nominal.valve_freq_hz),
+                    valve_zeta=_or_nominal(g.valve_model_zeta, nominal.valve_zeta),
+                    io_delay_ticks=int(_or_nominal(g.valve_model_delay_ticks, nominal.io_delay_ticks)),
+                    pressure_tau_s=nominal.pressure_tau_s,
+                )
+                p[L.ID_FEED] = 1.0 if g.identifier_feeds_law else 0.0
         return L.KIND_BACKSTEPPING, params, state
+
+
+def _or_nominal(value: float | None, nominal: float) -> float:
+    return nominal if value is None else value
 
 
 def spec_from_dict(data: dict[str, Any]) -> ControllerSpec:
@@ -144,7 +190,7 @@ def spec_from_dict(data: dict[str, Any]) -> ControllerSpec:
     unknown = set(gains) - known
     if unknown:
         raise ValueError(f"unknown gains for {kind}: {sorted(unknown)}")
-    for key in ("gamma", "theta_lo", "theta_hi"):
+    for key in ("gamma", "theta_lo", "theta_hi", "theta_initial"):
         if key in gains:
             gains[key] = tuple(float(v) for v in gains[key])
     name = str(data.get("name", kind))

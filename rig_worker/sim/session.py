@@ -10,12 +10,14 @@ Chunked and one-shot runs are bit-identical (noise is drawn per tick from one ge
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from rig_worker.controllers.backstepping import law_parameters
+from rig_worker.controllers.layout import KIND_BACKSTEPPING
 from rig_worker.controllers.spec import ControllerSpec
 from rig_worker.plant.model import Y_SIZE, equilibrium_state
 from rig_worker.plant.params import MAX_DELAY_TICKS, PlantParams
@@ -71,6 +73,8 @@ class SimulationResult:
     reason : one sentence when not completed
     ticks_done, ticks_planned : loop ticks run / in the reference
     wall_s : wall time of the loop (excluding compilation when warm)
+    law_theta_final : (2, 3) normalised f1, f2, f3 the control law ended with (the recorded theta
+        are the controller's estimates: the identifier's when it is on)
     """
 
     recording: RunRecording
@@ -84,6 +88,7 @@ class SimulationResult:
     wall_s: float
     controller: ControllerSpec
     plant: PlantParams
+    law_theta_final: NDArray[np.float64] = field(default_factory=lambda: np.ones((2, 3)))
 
     @property
     def simulated_s(self) -> float:
@@ -257,7 +262,15 @@ class SimulatedRigSession:
             wall_s=self.wall_s,
             controller=self.controller,
             plant=self.plant,
+            law_theta_final=self.law_theta(),
         )
+
+    def law_theta(self) -> NDArray[np.float64]:
+        """(2, 3) normalised f1, f2, f3 the control law is using now (ones for PID). With the
+        identifier on, the recorded theta are its physical estimates and this can differ."""
+        if self._kind != KIND_BACKSTEPPING:
+            return np.ones((2, 3))
+        return law_parameters(self._cparams, self._cstate)
 
 
 def simulate(

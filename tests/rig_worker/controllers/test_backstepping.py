@@ -118,3 +118,20 @@ def test_bounds_must_contain_nominal_and_keep_f3_positive() -> None:
         BacksteppingGains(theta_lo=(0.3, 0.0, 0.0))
     with pytest.raises(ValueError):
         BacksteppingGains(theta_lo=(1.2, 0.0, 0.3))
+
+
+def test_adaptation_pauses_while_the_reference_rests() -> None:
+    """Holding still gives Eq. 16 nothing but sensor noise: without the excitation gate the tuned
+    law's f3 estimate drifted to its bound in 3 s on the mismatched rig and the rear limit-cycled."""
+    from rig_worker.controllers.presets import ADAPTIVE
+    from rig_worker.sim.session import simulate
+    from tests.rig_worker.sim.refs import multisine
+
+    rig = PlantParams().with_factors(0.7, 1.2)
+    hold = multisine(duration_s=4.0, amplitude_m=0.0)
+    res = simulate(hold, rig, ADAPTIVE, seed=5)
+    assert res.status == "completed"
+    np.testing.assert_array_equal(res.law_theta_final, 1.0)
+    assert np.sqrt(np.mean(res.recording.u_v**2)) < 0.5
+    ungated = simulate(hold, rig, ADAPTIVE.with_gains(adapt_min_velocity_m_s=0.0), seed=5)
+    assert np.min(ungated.law_theta_final[:, 2]) < 0.9  # the drift the gate prevents
