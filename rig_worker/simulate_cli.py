@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--bulk-modulus-factor", type=float, default=1.0, help="true / nominal oil bulk modulus"
     )
     parser.add_argument("--valve-gain-factor", type=float, default=1.0, help="true / nominal valve flow gain")
+    parser.add_argument(
+        "--valve-freq-hz", type=float, default=None, help="true spool natural frequency [Hz] (datasheet 80)"
+    )
+    parser.add_argument(
+        "--valve-zeta", type=float, default=None, help="true spool damping ratio (datasheet 0.7)"
+    )
+    parser.add_argument(
+        "--io-delay-ticks", type=int, default=None, help="true I/O delay in loop ticks (datasheet 1)"
+    )
+    parser.add_argument(
+        "--identify",
+        action="store_true",
+        help="identify valve dynamics, delay and f1, f2, f3 from the run's record (batch, hydraulic_id)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     parser.add_argument(
         "--no-imperfections", action="store_true", help="ideal sensors, no friction, no quantisation"
@@ -82,24 +97,92 @@ def run(args: argparse.Namespace) -> int:
     n_sub = DEFAULT_SUBSTEPS if args.substeps is None else args.substeps
     if not 1 <= n_sub <= 100:
         raise CliError(f"--substeps must be in 1..100, got {n_sub}")
-    plant = PlantParams(
-        imperfections=not args.no_imperfections,
-        with_bike=not args.no_bike,
+    # the rig as designed (datasheet valve); the --valve-* and --io-delay-ticks options change only the true one
+    designed = PlantParams(imperfections=not args.no_imperfections, with_bike=not args.no_bike)
+    plant = replace(
+        designed,
         bulk_modulus_factor=args.bulk_modulus_factor,
         valve_gain_factor=args.valve_gain_factor,
+        **_true_valve(args),
     )
     samples = _build_reference(args, plant.stroke_m)
     controller = preset(args.controller)
+    if controller.kind == "backstepping" and controller.backstepping.identifier:
+        controller = controller.with_gains(**_datasheet_valve_model(controller.backstepping, designed))
     try:
         result = simulate(samples, plant, controller, seed=args.seed, n_sub=n_sub)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     report = result_report(result)
+    if args.identify:
+        report["identification"] = identification_report(result, designed)
     if args.json:
         sys.stdout.write(json.dumps(report) + "\n")
     else:
         _print_table(report)
     return 0
+
+
+def _true_valve(args: argparse.Namespace) -> dict[str, Any]:
+    """The true valve's fields that differ from the datasheet, checked against the ranges the simulation resolves."""
+    from rig_worker.plant.params import MAX_DELAY_TICKS
+
+    checks = {
+        "valve_freq_hz": (10.0, 500.0),  # above ~500 Hz the spool outruns 4 RK4 sub-steps per ms
+        "valve_zeta": (0.05, 5.0),
+        "io_delay_ticks": (0, MAX_DELAY_TICKS),
+    }
+    out: dict[str, Any] = {}
+    for name, (lo, hi) in checks.items():
+        value = getattr(args, name)
+        if value is None:
+            continue
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise CliError(f"--{name.replace('_', '-')} must be in [{lo:g}, {hi:g}], got {value}")
+        out[name] = value
+    return out
+
+
+def _datasheet_valve_model(gains: Any, designed: Any) -> dict[str, Any]:
+    """The on-line identifier's valve model: the datasheet's unless the preset names one (never the true valve)."""
+    datasheet = {
+        "valve_model_freq_hz": designed.valve_freq_hz,
+        "valve_model_zeta": designed.valve_zeta,
+        "valve_model_delay_ticks": designed.io_delay_ticks,
+    }
+    return {k: v for k, v in datasheet.items() if getattr(gains, k) is None}
+
+
+def identification_report(result: Any, designed: Any) -> dict[str, Any]:
+    """Batch identification of the run (valve, delay, theta) vs the truth; {"error": ...} when it cannot be done."""
+    from rig_worker.controllers.hydraulic_id import identify_hydraulics
+    from rig_worker.controllers.spec import THETA_NAMES
+
+    rec = result.recording
+    try:
+        ident = identify_hydraulics(rec.x_m, rec.p_a_pa, rec.p_b_pa, rec.u_v, result.dt_s, designed)
+    except ValueError as exc:
+        return {"error": str(exc)}
+    truth = result.plant.true_over_nominal()
+    report: dict[str, Any] = {
+        "true_valve": {
+            "valve_freq_hz": result.plant.valve_freq_hz,
+            "valve_zeta": result.plant.valve_zeta,
+            "io_delay_ticks": result.plant.io_delay_ticks,
+        },
+        "fitted_s": ident.fitted_s,
+        "valve_model": ident.valve_model(),
+        "actuators": ident.to_dict(),
+    }
+    for i, entry in enumerate(report["actuators"].values()):
+        entry["theta_error_pct"] = {
+            n: _finite(100.0 * (ident.theta[i, j] / truth[j] - 1.0)) for j, n in enumerate(THETA_NAMES)
+        }
+        entry["nominal_theta_error_pct"] = {
+            n: _finite(100.0 * (ident.nominal_theta[i, j] / truth[j] - 1.0))
+            for j, n in enumerate(THETA_NAMES)
+        }
+    return report
 
 
 def result_report(result: Any) -> dict[str, Any]:
@@ -135,6 +218,9 @@ def result_report(result: Any) -> dict[str, Any]:
         "plant": {
             "bulk_modulus_factor": result.plant.bulk_modulus_factor,
             "valve_gain_factor": result.plant.valve_gain_factor,
+            "valve_freq_hz": result.plant.valve_freq_hz,
+            "valve_zeta": result.plant.valve_zeta,
+            "io_delay_ticks": result.plant.io_delay_ticks,
             "imperfections": result.plant.imperfections,
             "with_bike": result.plant.with_bike,
         },
@@ -159,3 +245,31 @@ def _print_table(report: dict[str, Any]) -> None:
     print(
         f"simulated {report['simulated_s']:.2f} s in {report['wall_s']:.3f} s wall ({report['realtime_factor']:.0f}x real time)"
     )
+    if "identification" in report:
+        _print_identification(report["identification"])
+
+
+def _print_identification(ident: dict[str, Any]) -> None:
+    if "error" in ident:
+        print(f"identification: not possible ({ident['error']})")
+        return
+    true = ident["true_valve"]
+    print(
+        f"identification ({ident['fitted_s']:.1f} s fitted; true valve {true['valve_freq_hz']:g} Hz, "
+        f"zeta {true['valve_zeta']:g}, {true['io_delay_ticks']} tick delay)"
+    )
+    print(
+        f"{'actuator':<8} {'valve Hz':>9} {'zeta':>6} {'delay':>5} {'f1 err %':>9} {'f2 err %':>9} {'f3 err %':>9} "
+        f"{'fit R2':>7}"
+    )
+    for name, a in ident["actuators"].items():
+        err = {k: "-" if v is None else f"{v:+.1f}" for k, v in a["theta_error_pct"].items()}
+        print(
+            f"{name:<8} {a['valve_freq_hz']:>9.1f} {a['valve_zeta']:>6.3f} {a['io_delay_ticks']:>5d} "
+            f"{err['f1']:>9} {err['f2']:>9} {err['f3']:>9} {a['r2']:>7.3f}"
+            + (
+                "  valve on the search bound: record does not fit the model"
+                if a["valve_at_search_bound"]
+                else ""
+            )
+        )

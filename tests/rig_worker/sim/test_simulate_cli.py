@@ -67,3 +67,63 @@ def test_simulate_refuses_a_reference_that_cannot_be_made_safe(
     assert main(["simulate", "--reference", str(ref), "--json"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("roadlab simulate: error:") and "\n" not in err
+
+
+def test_simulate_identify_recovers_the_true_valve(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ref = _csv(tmp_path / "r.csv", 0.004, seconds=5.0)
+    code = main(["simulate", "--reference", str(ref), "--valve-freq-hz", "95",
+                 "--io-delay-ticks", "2", "--bulk-modulus-factor", "0.7", "--valve-gain-factor", "1.2",
+                 "--identify", "--json"])  # fmt: skip
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["plant"]["valve_freq_hz"] == 95.0 and out["plant"]["io_delay_ticks"] == 2
+    assert isinstance(out["actuators"]["front"]["rmse_m"], float)  # the contract's fields stay
+    ident = out["identification"]
+    assert ident["true_valve"] == {"valve_freq_hz": 95.0, "valve_zeta": 0.7, "io_delay_ticks": 2}
+    for a in ("front", "rear"):
+        entry = ident["actuators"][a]
+        assert entry["valve_freq_hz"] == pytest.approx(95.0, rel=0.05)
+        assert entry["r2"] > 0.9 and entry["valve_at_search_bound"] is False
+        assert entry["valve_zeta"] == pytest.approx(0.7, rel=0.1)
+        assert entry["io_delay_ticks"] == 2
+        assert abs(entry["theta_error_pct"]["f1"]) < 5 and abs(entry["theta_error_pct"]["f3"]) < 5
+        assert entry["theta"]["f3"] == pytest.approx(0.7 * 1.2, rel=0.05)
+        # told the datasheet valve, the same regression is far off: the number the option exists for
+        assert abs(entry["nominal_theta_error_pct"]["f1"]) > 20
+    assert ident["valve_model"]["valve_model_delay_ticks"] == 2
+
+
+def test_simulate_identify_table_and_datasheet_model_for_the_controller(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ref = _csv(tmp_path / "r.csv", 0.004, seconds=3.0)
+    assert main(["simulate", "--reference", str(ref), "--valve-zeta", "0.55", "--identify"]) == 0
+    text = capsys.readouterr().out
+    assert "identification (" in text and "zeta 0.55" in text and "f3 err %" in text
+    assert main(["simulate", "--reference", str(ref), "--valve-freq-hz", "65", "--json"]) == 0
+    gains = json.loads(capsys.readouterr().out)["controller"]["gains"]
+    # the on-line identifier is designed from the datasheet, not from the simulated rig's true valve
+    assert (gains["valve_model_freq_hz"], gains["valve_model_zeta"], gains["valve_model_delay_ticks"]) == (
+        80.0,
+        0.7,
+        1,
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--valve-freq-hz", "0"], "valve-freq-hz"),
+        (["--valve-zeta", "nan"], "valve-zeta"),
+        (["--io-delay-ticks", "9"], "io-delay-ticks"),
+    ],  # fmt: skip
+)
+def test_simulate_bad_valve_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], needle: str
+) -> None:
+    ref = _csv(tmp_path / "r.csv", 0.004, seconds=3.0)
+    assert main(["simulate", "--reference", str(ref), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err
