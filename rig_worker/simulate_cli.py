@@ -21,7 +21,14 @@ import numpy as np
 
 from server.cli import CliError
 
-CONTROLLER_CHOICES = ("adaptive", "backstepping", "pid", "adaptive-extended", "paper-gains")
+CONTROLLER_CHOICES = (
+    "adaptive",
+    "adaptive-identified",
+    "backstepping",
+    "pid",
+    "adaptive-extended",
+    "paper-gains",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

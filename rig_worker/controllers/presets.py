@@ -14,7 +14,10 @@ the optimiser's output rounded to 3 significant digits (TUNED_ON records the run
 Presets:
   adaptive           the paper's law (Eq. 8-16, NOTES.md derivation) with normalised estimates,
                      projection, exact sign(u), x2 from a differentiating filter, a tuned
-                     valve-lag lead and effective mass: the default
+                     valve-lag lead and effective mass, and beside it the on-line identifier of
+                     the physical f1, f2, f3 (its estimates are the ones recorded): the default
+  adaptive-identified  the same law fed by the identifier's estimates, Eq. 16 adapting
+                     corrections of them (tuned separately; tracks worse, see docs/simulation.md)
   backstepping       the same law with adaptation off (ablation)
   adaptive-extended  + extended-state observer (velocity and load force), load compensation,
                      desired-trajectory flow compensation and valve-lag compensation
@@ -29,7 +32,7 @@ from dataclasses import replace
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
 TUNING_BUDGET = 1800  # closed-loop evaluations per controller, each over 2 references x 6 rigs
-TUNED_ON = "benchmarks/tune_controllers.py --budget 1800 (robust grid objective, 5 s references); objectives: pid 0.0423, backstepping 0.0318, adaptive 0.0199, adaptive-extended 0.0622"
+TUNED_ON = "benchmarks/tune_controllers.py --budget 1800 (robust grid objective, 5 s references); objectives: pid 0.0423, backstepping 0.0318, adaptive 0.0199, adaptive-identified 0.0284, adaptive-extended 0.0622"
 
 PID = ControllerSpec(
     name="pid",
@@ -73,9 +76,6 @@ ADAPTIVE = ControllerSpec(
         identifier=True,
     ),
 )
-
-# TEMPORARY (removed once nothing refers to it): the default without its monitoring identifier
-ADAPTIVE_GRADIENT = replace(ADAPTIVE, name="adaptive-gradient").with_gains(identifier=False)
 
 # the law fed by the identifier's physical estimates, Eq. 16 adapting corrections of them
 ADAPTIVE_IDENTIFIED = ControllerSpec(
@@ -139,7 +139,6 @@ PRESETS: dict[str, ControllerSpec] = {
     for s in (
         ADAPTIVE,
         ADAPTIVE_IDENTIFIED,
-        ADAPTIVE_GRADIENT,
         BACKSTEPPING,
         PID,
         ADAPTIVE_EXTENDED,
