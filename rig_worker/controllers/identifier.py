@@ -1,4 +1,4 @@
-"""On-line identification of f1, f2, f3 from the filtered pressure equation (composite adaptation).
+"""On-line identification of f1, f2, f3 from the filtered pressure equation.
 
 Why: the tracking-error law of Eq. 16 only learns the combination of f1 and f3 that tracking
 needs (at the rig's low frequencies the valve flow f3 sqrt(.) u and the piston's displacement
@@ -17,10 +17,11 @@ H(s) = lam^2 / (s + lam)^2 that makes every term proper (no differentiated noise
     y = s H P_m = f1 (s H G x_m) + f2 (H P_m) + f3 (H G q)  =  phi . f.
 
 A recursive least-squares estimator with exponential forgetting and a bounded covariance trace
-runs on the normalised form theta_i = f_i / f_i,nom, and its correction is added to the
-Lyapunov (Eq. 16) update of the same theta: composite adaptation. Projection onto the same
-bounds follows. Offline, the batch solution of this regression recovers f1, f2, f3 of the
-simulated rig to < 0.5 % (docs/simulation.md).
+runs on the normalised form theta_i = f_i / f_i,nom (state[CS_THETA:+3], the estimates a run
+records), projected onto the law's bounds. The backstepping law either uses these estimates
+times corrections that Eq. 16 adapts, or only its own Eq. 16 values, the identifier monitoring
+beside it (`backstepping.law_theta`). Offline, the batch solution of this regression recovers
+f1, f2, f3 of the simulated rig to < 0.5 % (docs/simulation.md, hydraulic_id.py).
 """
 
 from __future__ import annotations
@@ -215,14 +216,13 @@ def identifier_step(p: np.ndarray, s: np.ndarray, x_m: float, pl_m: float, u_pre
         err -= phi[j] * s[CS_THETA + j]
     s[IDS_ERR] = err
     # RLS with forgetting mu: K = P phi / (mu + phi' P phi), P = (P - K phi' P) / mu
-    pphi = np.empty(3)
-    den = 0.0
-    for r in range(3):
-        acc = 0.0
-        for c in range(3):
-            acc += s[IDS_P + 3 * r + c] * phi[c]
-        pphi[r] = acc
-        den += phi[r] * acc
+    pp = IDS_P
+    pphi = (
+        s[pp] * phi1 + s[pp + 1] * phi2 + s[pp + 2] * phi3,
+        s[pp + 3] * phi1 + s[pp + 4] * phi2 + s[pp + 5] * phi3,
+        s[pp + 6] * phi1 + s[pp + 7] * phi2 + s[pp + 8] * phi3,
+    )
+    den = phi1 * pphi[0] + phi2 * pphi[1] + phi3 * pphi[2]
     mu = p[ID_FORGET]
     trace = 0.0
     for r in range(3):
