@@ -20,7 +20,7 @@ CP_UMAX = 1  # command magnitude limit [V]
 CP_LEAD = 31  # reference lead [s]: the law tracks x_r(t + lead) (Taylor from x, v, a, jerk); 0 = off
 CS_INIT = 0  # 0 until the first tick has initialised the state
 CS_THETA = 1  # 3 entries: theta_1..3 (f1, f2, f3 estimates / nominal)
-CS_U_PREV = 4  # last command [V]
+CS_U_PREV = 4  # last command [V]; a loop overwrites it with what it sent (after supervisor, DAC)
 
 # ---- PID + velocity feed-forward ---------------------------------------------------------------
 PID_KP = 2  # [V/m]

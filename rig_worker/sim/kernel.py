@@ -23,7 +23,7 @@ from numba import njit
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from rig_worker.controllers.layout import CS_THETA
+from rig_worker.controllers.layout import CS_THETA, CS_U_PREV
 from rig_worker.controllers.step import controller_step
 from rig_worker.plant.model import Y_SIZE, Y_X, _rk4_tick, plant_constants
 from rig_worker.plant.params import P_DELAY
@@ -168,6 +168,8 @@ def _tick_loop(
                 rec_theta[kk, i, j] = cstate[i, CS_THETA + j]
             rec_u[kk, i] = u[i]
             rec_x_true[kk, i] = y[6 * i + Y_X]
+            # what the valve will get (after supervisor and DAC): the identifier's input
+            cstate[i, CS_U_PREV] = u[i]
         # I/O delay: the command computed now reaches the valve `delay` ticks later
         for i in range(2):
             udelay[delay, i] = u[i]
