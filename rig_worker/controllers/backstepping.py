@@ -121,14 +121,16 @@ def law_theta(p: np.ndarray, s: np.ndarray, j: int) -> float:
 
     Identifier off: theta_j, adapted by Eq. 16. Identifier on: theta_j holds the identifier's
     physical estimate and Eq. 16 adapts a correction c_j (what tracking wants beyond the physics:
-    the law ignores the valve dynamics); the law uses theta_j c_j when the identifier feeds it,
-    c_j alone when it only monitors.
+    the law ignores the valve dynamics), starting at 1; the law uses theta_j c_j when the
+    identifier feeds it, c_j alone when it only monitors (theta_initial then warm-starts the
+    identifier only).
     """
     if p[ID_ON] == 0.0:
         return s[CS_THETA + j]
     if p[ID_FEED] == 0.0:
         return s[BSS_CORR + j]
-    return s[CS_THETA + j] * s[BSS_CORR + j]
+    # both factors are projected; so is their product (the law never leaves the physical bounds)
+    return min(max(s[CS_THETA + j] * s[BSS_CORR + j], p[BS_LO + j]), p[BS_HI + j])
 
 
 def law_parameters(params: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -150,9 +152,6 @@ def _backstepping_step(p: np.ndarray, s: np.ndarray, ref: np.ndarray, meas: np.n
         s[BSS_DH] = 0.0
         f0 = p[BS_F0]
         s[BSS_F0] = area * pl if np.isnan(f0) else f0
-        for j in range(3):
-            if s[CS_THETA + j] == 0.0:
-                s[CS_THETA + j] = 1.0
         s[BSS_CF] = 0.0
         s[BSS_CFD] = 0.0
         s[BSS_UD] = 0.0

@@ -55,8 +55,8 @@ BS_DIST = 23  # 1: compensate the observed load force in phi2 (needs BS_OBS = 1)
 BS_TAUV = 24  # valve time constant used for lag compensation [s]; 0: off
 BS_WCF = 25  # command filter bandwidth for the valve-lag compensation [rad/s]
 BS_DEADZONE = 26  # |z2| below this [Pa] does not adapt (noise floor)
-BS_ADAPT_VMIN = 28  # Eq. 16 adapts only while the reference's rms velocity (0.5 s window) exceeds this [m/s]
 BS_DESIRED = 27  # 1: flow term and regressor r1 use x_r' (desired compensation) instead of the estimate of x2
+BS_ADAPT_VMIN = 28  # Eq. 16 adapts only while the reference's rms velocity (0.5 s window) exceeds this [m/s]
 
 BSS_XH = 8  # observer position [m]
 BSS_VH = 9  # observer velocity [m/s]
@@ -68,10 +68,10 @@ BSS_UD = 14  # last effective (valve-side) command u_d [V]
 BSS_E = 15  # last e [m]
 BSS_Z1 = 16  # last z1 [m/s]
 BSS_Z2 = 17  # last z2 [Pa]
-BSS_VR2 = 21  # reference velocity squared, low-passed over 0.5 s [m^2/s^2]
 BSS_CORR = 18  # 3 entries: with the identifier on, the tracking law's corrections c_i (law uses theta_i c_i)
+BSS_VR2 = 21  # reference velocity squared, low-passed over 0.5 s [m^2/s^2]
 
-# ---- on-line identifier of f1, f2, f3 (composite adaptation, rig_worker/controllers/identifier.py) ----
+# ---- on-line identifier of f1, f2, f3 (rig_worker/controllers/identifier.py) ----
 # Each filter is a direct-form-II-transposed IIR of order <= 3: 4 numerator then 3 denominator
 # coefficients (a0 = 1), zero-padded.
 ID_ON = 32  # 1: identifier on
@@ -87,8 +87,8 @@ ID_P0 = 70  # initial covariance (normalised units)
 ID_PMAX = 71  # bound on the covariance trace (no wind-up without excitation)
 ID_WARMUP = 72  # ticks before the identifier updates (filter transients)
 ID_SCALE = 73  # normalisation of y and phi [Pa/s]
-ID_FEED = 75  # 1: the law uses the identified theta (times its corrections); 0: the identifier only monitors
 ID_MIN_PHI1 = 74  # no update while |phi_1| (normalised filtered velocity) is below this (valve near null)
+ID_FEED = 75  # 1: the law uses the identified theta (times its corrections); 0: the identifier only monitors
 
 IDS_Z = 24  # 5 filters x 3 DF2T states (order of ID_F_*)
 IDS_UHIST = 39  # 9 entries: past commands [V], IDS_UHIST + d = command d + 1 ticks ago

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rig_worker.controllers import layout as L
+from rig_worker.controllers.identifier import MAX_DELAY as MAX_IDENTIFIER_DELAY
 from rig_worker.controllers.identifier import pack_identifier
 from rig_worker.plant.params import PlantParams
 
@@ -52,7 +53,8 @@ class BacksteppingGains:
     mass_factor: float = 1.0  # M used = factor x (piston + platform + unsprung mass)
     desired_compensation: bool = True  # f1 term and its regressor use x_r' (the paper: the estimated x2)
     reference_lead_s: float = 0.0  # preview of the reference [s], cancels the valve + I/O lag (0: off)
-    # estimates / nominal at the start (a warm start, e.g. from the last run on this rig)
+    # estimates / nominal at the start (a warm start, e.g. from the last run on this rig); with a
+    # monitoring identifier they start the identifier, the law's own Eq. 16 values start at 1
     theta_initial: tuple[float, float, float] = (1.0, 1.0, 1.0)
     identifier: bool = False  # on-line RLS identifier of f1, f2, f3 on the filtered pressure equation
     identifier_feeds_law: bool = False  # True: the law uses its estimates; False: it only monitors
@@ -82,8 +84,10 @@ class BacksteppingGains:
             if value is not None and not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be positive, got {value}")
         delay = self.valve_model_delay_ticks
-        if delay is not None and (delay != int(delay) or not 0 <= delay <= 8):
-            raise ValueError(f"valve_model_delay_ticks must be an integer in 0..8, got {delay}")
+        if delay is not None and (delay != int(delay) or not 0 <= delay <= MAX_IDENTIFIER_DELAY):
+            raise ValueError(
+                f"valve_model_delay_ticks must be an integer in 0..{MAX_IDENTIFIER_DELAY}, got {delay}"
+            )
 
 
 @dataclass(frozen=True)

@@ -115,9 +115,35 @@ def test_no_update_without_excitation() -> None:
     """Holding still (valve near null, where its flow is leakage), the estimates stay where they started."""
     ref = multisine(duration_s=3.0, amplitude_m=0.0)
     spec: ControllerSpec = ADAPTIVE.with_gains(theta_initial=(0.8, 1.0, 0.9))
-    res = simulate(ref, MISMATCHED, spec, seed=5)
-    assert res.status == "completed"
-    np.testing.assert_allclose(res.recording.theta[-1], [[0.8, 1.0, 0.9]] * 2, atol=1e-12)
+    session = SimulatedRigSession(ref, MISMATCHED, spec, seed=5)
+    session.advance(3000)
+    assert session.status == "completed"
+    assert np.all(session._cstate[:, L.IDS_TICKS] == 3000)  # it ran every tick ...
+    np.testing.assert_allclose(session.recording().theta[-1], [[0.8, 1.0, 0.9]] * 2, atol=1e-12)  # ... gated
+    ungated = simulate(ref, MISMATCHED, spec.with_gains(identifier_min_velocity_m_s=0.0), seed=5)
+    assert not np.allclose(ungated.theta_final, [[0.8, 1.0, 0.9]] * 2)  # what the gate holds back
+
+
+def test_a_zero_initial_estimate_is_kept() -> None:
+    """theta_initial f2 = 0 (no leakage, a legal warm start) must not be mistaken for 'uninitialised'."""
+    spec = ADAPTIVE.with_gains(identifier=False, gamma=(0.0, 0.0, 0.0), theta_initial=(0.8, 0.0, 0.9))
+    res = simulate(multisine(duration_s=0.5), PlantParams(), spec, seed=1)
+    np.testing.assert_array_equal(res.law_theta_final, [[0.8, 0.0, 0.9]] * 2)
+
+
+def test_the_law_stays_inside_the_bounds_when_the_valve_model_is_wrong() -> None:
+    """A 60 Hz valve modelled as 80 Hz drives the fed identifier to its bounds; theta x c stays projected."""
+    import dataclasses
+
+    rig = dataclasses.replace(PlantParams(), valve_freq_hz=60.0).with_factors(0.7, 1.2)
+    spec = ADAPTIVE_IDENTIFIED.with_gains(valve_model_freq_hz=80.0)
+    session = SimulatedRigSession(multisine(duration_s=6.0), rig, spec, seed=2)
+    lo = session._cparams[0, L.BS_LO : L.BS_LO + 3]
+    hi = session._cparams[0, L.BS_HI : L.BS_HI + 3]
+    while not session.finished:
+        session.advance(200)
+        law = session.law_theta()
+        assert np.all(law >= lo - 1e-12) and np.all(law <= hi + 1e-12)
 
 
 def test_a_monitoring_identifier_leaves_the_law_untouched() -> None:
