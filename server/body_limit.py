@@ -64,9 +64,17 @@ class BodySizeLimit:
             return
         cap: tuple[int, str] | None = None
         received = 0
+        responding = False
+
+        async def tracking_send(message: Message) -> None:
+            nonlocal responding
+            responding = responding or message["type"] == "http.response.start"
+            await send(message)
 
         async def limited_receive() -> Message:
             nonlocal cap, received
+            if responding:  # a streaming response listening for a disconnect, not an endpoint reading
+                return await receive()
             if cap is None:  # first read: the router has put the endpoint into the scope by now
                 cap = body_limit(scope.get("endpoint"), get_settings())
                 declared = _declared_length(scope)
@@ -79,4 +87,4 @@ class BodySizeLimit:
                     raise BodyTooLarge(*cap)
             return message
 
-        await self.app(scope, limited_receive, send)
+        await self.app(scope, limited_receive, tracking_send)

@@ -141,3 +141,29 @@ def test_upload_endpoints_get_the_upload_cap(monkeypatch) -> None:
     with pytest.raises(BodyTooLarge) as err:
         _drive(upload, [], [b"x" * 600, b"x" * 600])
     assert "limit of 1000 bytes" in str(err.value.detail)
+
+
+def test_no_413_once_the_response_has_started(monkeypatch) -> None:
+    """A streaming response (ASGI spec 2.3) reads the request while it sends, to notice a disconnect:
+    a GET declaring a huge body must not be cut off mid-download (it raised after the 200 before)."""
+    configure(monkeypatch, max_json_bytes=100)
+    sent: list[str] = []
+    messages = iter(
+        [{"type": "http.request", "body": b"x" * 500, "more_body": False}, {"type": "http.disconnect"}]
+    )
+
+    async def receive() -> dict[str, Any]:
+        return next(messages)
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message["type"])
+
+    async def streaming_app(scope: dict[str, Any], rcv: Any, snd: Any) -> None:
+        scope["endpoint"] = object()
+        await snd({"type": "http.response.start", "status": 200, "headers": []})
+        await rcv()  # the disconnect listener
+        await snd({"type": "http.response.body", "body": b"data", "more_body": False})
+
+    scope = {"type": "http", "headers": [(b"content-length", b"10000000000")]}
+    asyncio.run(BodySizeLimit(streaming_app)(scope, receive, send))  # type: ignore[arg-type]
+    assert sent == ["http.response.start", "http.response.body"]
