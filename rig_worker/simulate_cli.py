@@ -132,20 +132,16 @@ def run(args: argparse.Namespace) -> int:
 
 def _true_valve(args: argparse.Namespace) -> dict[str, Any]:
     """The true valve's fields that differ from the datasheet, checked against the ranges the simulation resolves."""
-    from rig_worker.plant.params import MAX_DELAY_TICKS
+    from server.rigs.plant_options import PLANT_PARAMETERS  # the same ranges a sim rig's plant gets
 
-    checks = {
-        "valve_freq_hz": (10.0, 500.0),  # above ~500 Hz the spool outruns 4 RK4 sub-steps per ms
-        "valve_zeta": (0.05, 5.0),
-        "io_delay_ticks": (0, MAX_DELAY_TICKS),
-    }
     out: dict[str, Any] = {}
-    for name, (lo, hi) in checks.items():
+    for name in ("valve_freq_hz", "valve_zeta", "io_delay_ticks"):
         value = getattr(args, name)
         if value is None:
             continue
-        if not (math.isfinite(value) and lo <= value <= hi):
-            raise CliError(f"--{name.replace('_', '-')} must be in [{lo:g}, {hi:g}], got {value}")
+        problem = PLANT_PARAMETERS[name].problem(value)
+        if problem:
+            raise CliError(f"--{name.replace('_', '-')} {problem}")
         out[name] = value
     return out
 
