@@ -77,7 +77,7 @@ PLANT_PARAMETERS: dict[str, PlantParameter] = {
     # the simulator resolves the spool with 4 RK4 sub-steps per 1 ms tick: above ~500 Hz (or a very
     # heavily damped spool) the integration itself goes unstable
     "valve_freq_hz": _real("Hz", 10.0, 500.0),
-    "valve_zeta": _real("1", 0.05, 5.0),
+    "valve_zeta": _real("1", 0.05, 1.5),  # with 500 Hz: 2 zeta w h = 2.4 < 2.8, the RK4 limit
     "valve_rate_limit_per_s": _real("1/s", 1.0, 1e5),
     "valve_null_leakage_m3_s": _real("m^3/s", 0.0, 0.01),
     "valve_linear_dp_pa": _real("Pa", 1.0, 10e6),

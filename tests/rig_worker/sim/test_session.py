@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from types import SimpleNamespace
 
@@ -113,3 +114,25 @@ def test_non_finite_command_is_reported_unstable_not_nan() -> None:
     assert res.trips[0]["name"] == "command_invalid"
     np.testing.assert_array_equal(res.recording.u_v[-1], 0.0)
     json.dumps(result_report(res), allow_nan=False)
+
+
+@pytest.mark.parametrize("freq_end", ["low", "high"])
+@pytest.mark.parametrize("zeta_end", ["low", "high"])
+def test_every_corner_of_the_allowed_valve_range_integrates(freq_end: str, zeta_end: str) -> None:
+    """The server's plant ranges (server/rigs/plant_options.py) stay inside what 4 RK4 sub-steps resolve:
+    at 500 Hz and zeta 5 (allowed before) the spool mode blew the pressures up to 2900 bar in 0.2 s."""
+    from server.rigs.plant_options import PLANT_PARAMETERS
+
+    rig = dataclasses.replace(
+        PlantParams(),
+        valve_freq_hz=getattr(PLANT_PARAMETERS["valve_freq_hz"], freq_end),
+        valve_zeta=getattr(PLANT_PARAMETERS["valve_zeta"], zeta_end),
+        valve_rate_limit_per_s=PLANT_PARAMETERS["valve_rate_limit_per_s"].high,
+    )
+    res = simulate(multisine(duration_s=1.0, amplitude_m=0.0), rig, preset("pid"), seed=1)
+    # a loop tuned for 80 Hz may go physically unstable on a 10 Hz valve (the supervisor trips it);
+    # what must not happen is a numerical blow-up: non-finite state or pressures beyond the supply
+    assert res.status != "unstable", res.reason
+    assert "feedback" not in (res.reason or ""), res.reason
+    for p in (res.recording.p_a_pa, res.recording.p_b_pa):
+        assert np.all((p > -1e5) & (p < rig.supply_pressure_pa + 5e5))
