@@ -77,8 +77,10 @@ def sqlite_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]
 def postgres_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
     """A fresh, empty schema on the CI PostgreSQL server, dropped afterwards."""
     reason = postgres_available()
+    if reason and os.environ.get("ROADLAB_REQUIRE_POSTGRES") == "1":
+        pytest.fail(f"{reason} (CI requires PostgreSQL: ROADLAB_REQUIRE_POSTGRES=1)")
     if reason:
-        pytest.skip(reason)
+        pytest.skip(reason)  # only outside CI: .ci/run sets ROADLAB_REQUIRE_POSTGRES=1
     import psycopg
 
     schema = f"t_{uuid.uuid4().hex[:12]}"

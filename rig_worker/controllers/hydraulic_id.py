@@ -28,6 +28,7 @@ from scipy import optimize, signal
 
 from rig_worker.controllers.identifier import (
     REGRESSION_DISCRETISATION,
+    SPOOL_DISCRETISATION,
     RegressionFilters,
     TransferFunction,
     regression_filters,
@@ -257,7 +258,9 @@ class _ActuatorFit:
         # over tick k the valve holds the command sent `delay` ticks before; the ZOH model's output at
         # k is the opening after holding the previous input over the previous tick (in volts, as u)
         held = np.concatenate([np.zeros(delay), self.u_v[: self.u_v.size - delay]])
-        spool = signal.lfilter(*_zoh(self._filters(freq_hz, zeta).spool, self.dt_s), held)
+        spool = signal.lfilter(
+            *_discrete(self._filters(freq_hz, zeta).spool, self.dt_s, SPOOL_DISCRETISATION), held
+        )
         drop = np.where(spool >= 0.0, self.supply_pa - self.p_load, self.supply_pa + self.p_load)
         q = np.sqrt(np.maximum(drop, NULL_FLOOR * self.supply_pa)) * spool
         return signal.lfilter(*self.flow_filter, q)[self.start :] * self.f3_nominal
@@ -308,39 +311,15 @@ def _simplex(start: tuple[float, float]) -> NDArray[np.float64]:
     return np.array([[f, z], [f + 0.15, z], [f, z + 0.08]])
 
 
-def _discrete(tf: TransferFunction, dt_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    b, a, _ = signal.cont2discrete(tf, dt_s, method=REGRESSION_DISCRETISATION)
+def _discrete(
+    tf: TransferFunction, dt_s: float, method: str = REGRESSION_DISCRETISATION
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    b, a, _ = signal.cont2discrete(tf, dt_s, method=method)
     return np.ravel(b), np.ravel(a)
 
 
 def _filter(tf: TransferFunction, x: NDArray[np.float64], dt_s: float) -> NDArray[np.float64]:
     return signal.lfilter(*_discrete(tf, dt_s), x, axis=0)
-
-
-def _zoh(tf: TransferFunction, dt_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """ZOH discretisation of a strictly proper SISO (num, den), as scipy's cont2discrete "zoh" but ~50x faster.
-
-    Controllable canonical form (A, B, C); one exp of [[A, B], [0, 0]] dt gives (A_d, B_d); then
-    den = det(zI - A_d), num = det(zI - A_d + B_d C) - den (SISO, no feed-through).
-    """
-    num, den = np.asarray(tf[0], float), np.asarray(tf[1], float)
-    num, den = num / den[0], den / den[0]
-    n = den.size - 1
-    if num.size > n:
-        raise ValueError("the spool model must be strictly proper")
-    a_c = np.zeros((n, n))
-    a_c[0, :] = -den[1:]
-    a_c[1:, :-1] = np.eye(n - 1)
-    c = np.zeros(n)
-    c[n - num.size :] = num
-    augmented = np.zeros((n + 1, n + 1))
-    augmented[:n, :n] = a_c * dt_s
-    augmented[0, n] = dt_s  # B = e_1
-    phi = _expm_small(augmented)
-    a_d, b_d = phi[:n, :n], phi[:n, n]
-    den_d = np.asarray(np.poly(a_d), dtype=np.float64)
-    num_d = np.asarray(np.poly(a_d - np.outer(b_d, c)), dtype=np.float64) - den_d
-    return num_d, den_d
 
 
 def _validated(
@@ -387,20 +366,3 @@ def _dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """a . b by numpy's own pairwise sum: OpenBLAS threads its ddot on long vectors, and on a busy
     machine that took 20-30 ms per call instead of 20 us (the search makes thousands)."""
     return float(np.multiply(a, b).sum())
-
-
-def _expm_small(m: NDArray[np.float64]) -> NDArray[np.float64]:
-    """exp(m) of a small matrix: scaling and squaring with an 18-term Taylor series (error ~ 1e-16).
-
-    scipy.linalg.expm is exact too but costs milliseconds per call on tiny matrices, the search makes hundreds.
-    """
-    squarings = max(0, int(np.ceil(np.log2(max(float(np.max(np.sum(np.abs(m), axis=1))), 1e-300)))) + 1)
-    scaled = m / 2.0**squarings
-    term = np.eye(m.shape[0])
-    total = term.copy()
-    for k in range(1, 18):
-        term = term @ scaled / k
-        total += term
-    for _ in range(squarings):
-        total = total @ total
-    return total

@@ -10,7 +10,7 @@ import pytest
 from scipy import signal
 
 from rig_worker.controllers import layout as L
-from rig_worker.controllers.hydraulic_id import _zoh, identify_hydraulics
+from rig_worker.controllers.hydraulic_id import identify_hydraulics
 from rig_worker.controllers.presets import ADAPTIVE
 from rig_worker.controllers.spec import spec_from_dict
 from rig_worker.plant.params import PlantParams
@@ -145,16 +145,6 @@ def test_valve_model_gains_reach_the_identifier_and_round_trip() -> None:
     for bad in ({"valve_model_freq_hz": -1.0}, {"valve_model_zeta": 0.0}, {"valve_model_delay_ticks": 9}):
         with pytest.raises(ValueError, match="valve_model"):
             ADAPTIVE.with_gains(**bad)
-
-
-@pytest.mark.parametrize(("freq_hz", "zeta"), [(30.0, 0.3), (80.0, 0.7), (200.0, 1.2), (100.0, 1.0)])
-def test_fast_zoh_equals_scipy(freq_hz: float, zeta: float) -> None:
-    w = 2 * np.pi * freq_hz
-    tf = ([w * w], [1.0, 2 * zeta * w, w * w])
-    b, a, _ = signal.cont2discrete(tf, 1e-3, method="zoh")
-    fast_b, fast_a = _zoh(tf, 1e-3)
-    np.testing.assert_allclose(fast_b, np.ravel(b), atol=1e-12)
-    np.testing.assert_allclose(fast_a, a, atol=1e-12)
 
 
 def _good_inputs(n: int = 3000) -> dict[str, np.ndarray]:
