@@ -35,10 +35,6 @@ class Conflict(DomainError):
     status_code = 409
 
 
-class PayloadTooLarge(DomainError):
-    status_code = 413
-
-
 class UnsupportedMedia(DomainError):
     status_code = 415
 

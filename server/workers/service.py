@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from server.config import get_settings
 from server.db import utcnow
-from server.errors import BadInput, Conflict, LeaseLost, NotFound, PayloadTooLarge
+from server.errors import BadInput, Conflict, LeaseLost, NotFound
 from server.reports.run_report import json_safe
 from server.rigs.models import Rig
 from server.rigs.schemas import RigCreate
@@ -264,8 +264,6 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
 
     # All the number crunching before the first statement: on SQLite the transaction holds the
     # database write lock from its first statement, and heartbeats and claims must not wait.
-    if len(upload.recording) > get_settings().max_upload_bytes:
-        raise PayloadTooLarge(f"recording of {len(upload.recording)} bytes exceeds the upload limit")
     digest = hashlib.sha256(upload.recording).hexdigest()
     try:
         recording = RunRecording.from_npz_bytes(upload.recording)
