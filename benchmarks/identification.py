@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT))
 
 from rig_worker.controllers.hydraulic_id import identify_hydraulics  # noqa: E402
 from rig_worker.controllers.presets import PRESETS  # noqa: E402
-from rig_worker.controllers.spec import ControllerSpec  # noqa: E402
+from rig_worker.controllers.spec import ControllerSpec, datasheet_valve_model  # noqa: E402
 from rig_worker.plant.params import PlantParams  # noqa: E402
 from rig_worker.sim.road_reference import road_reference  # noqa: E402
 from rig_worker.sim.session import SimulationResult, simulate  # noqa: E402
@@ -54,11 +54,7 @@ ROWS: dict[str, dict[str, Any]] = {
     "zeta 0.85": {"valve_zeta": 0.85},
     "delay 2 ticks": {"io_delay_ticks": 2},
 }
-DATASHEET_VALVE = {
-    "valve_model_freq_hz": DATASHEET.valve_freq_hz,
-    "valve_model_zeta": DATASHEET.valve_zeta,
-    "valve_model_delay_ticks": DATASHEET.io_delay_ticks,
-}
+DATASHEET_VALVE = datasheet_valve_model(DATASHEET)
 
 
 def _error_pct(estimate: np.ndarray, truth: np.ndarray) -> dict[str, dict[str, float]]:

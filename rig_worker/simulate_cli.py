@@ -148,12 +148,9 @@ def _true_valve(args: argparse.Namespace) -> dict[str, Any]:
 
 def _datasheet_valve_model(gains: Any, designed: Any) -> dict[str, Any]:
     """The on-line identifier's valve model: the datasheet's unless the preset names one (never the true valve)."""
-    datasheet = {
-        "valve_model_freq_hz": designed.valve_freq_hz,
-        "valve_model_zeta": designed.valve_zeta,
-        "valve_model_delay_ticks": designed.io_delay_ticks,
-    }
-    return {k: v for k, v in datasheet.items() if getattr(gains, k) is None}
+    from rig_worker.controllers.spec import datasheet_valve_model
+
+    return {k: v for k, v in datasheet_valve_model(designed).items() if getattr(gains, k) is None}
 
 
 def identification_report(result: Any, designed: Any) -> dict[str, Any]:

@@ -33,7 +33,7 @@ from rig_worker.controllers.identifier import (
     TransferFunction,
     regression_filters,
 )
-from rig_worker.controllers.spec import THETA_NAMES
+from rig_worker.controllers.spec import THETA_NAMES, valve_model_gains
 from rig_worker.plant.params import PlantParams
 
 DELAY_CANDIDATES_TICKS = (0, 1, 2, 3)
@@ -78,11 +78,11 @@ class HydraulicIdentification:
 
     def valve_model(self) -> dict[str, Any]:
         """One valve model for both actuators (same hardware): BacksteppingGains valve_model_* values."""
-        return {
-            "valve_model_freq_hz": float(np.mean(self.valve_freq_hz)),
-            "valve_model_zeta": float(np.mean(self.valve_zeta)),
-            "valve_model_delay_ticks": int(round(float(np.mean(self.io_delay_ticks)))),
-        }
+        return valve_model_gains(
+            float(np.mean(self.valve_freq_hz)),
+            float(np.mean(self.valve_zeta)),
+            int(round(float(np.mean(self.io_delay_ticks)))),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, per actuator name."""

@@ -180,6 +180,16 @@ class ControllerSpec:
         return L.KIND_BACKSTEPPING, params, state
 
 
+def valve_model_gains(freq_hz: float, zeta: float, delay_ticks: int) -> dict[str, Any]:
+    """BacksteppingGains values that give the on-line identifier this valve model."""
+    return {"valve_model_freq_hz": freq_hz, "valve_model_zeta": zeta, "valve_model_delay_ticks": delay_ticks}
+
+
+def datasheet_valve_model(designed: PlantParams) -> dict[str, Any]:
+    """The identifier's valve model of the rig as designed (a simulated plant's nominal() keeps its true valve)."""
+    return valve_model_gains(designed.valve_freq_hz, designed.valve_zeta, designed.io_delay_ticks)
+
+
 def _or_nominal(value: float | None, nominal: float) -> float:
     return nominal if value is None else value
 
