@@ -19,6 +19,7 @@ of the fixed-step RK4 against solve_ivp (Radau, rtol 1e-10) on a 0.3 s closed-lo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -36,18 +37,37 @@ from rig_worker.plant.model import Y_X, integrate_ticks, rhs  # noqa: E402
 from rig_worker.plant.params import PlantParams  # noqa: E402
 from rig_worker.sim.road_reference import harmonic_reference, road_reference  # noqa: E402
 from rig_worker.sim.session import DEFAULT_SUBSTEPS, SimulatedRigSession, simulate  # noqa: E402
-from server.signal.tracking import recording_metrics  # noqa: E402
+from roadlab_core.signal.tracking import recording_metrics  # noqa: E402
 
-BELGIAN = ROOT.parent / "shared" / "data" / "belgian-block-rpc3" / "belgian_block_20kph_pass02.rsp"
+
+def _shared_data() -> Path:
+    """../shared/data beside the checkout (or beside a worktree's parent; ROADLAB_SHARED_DATA wins)."""
+    import os
+
+    env = os.environ.get("ROADLAB_SHARED_DATA")
+    candidates = [Path(env)] if env else []
+    candidates += [ROOT.parent / "shared" / "data", ROOT.parent.parent / "shared" / "data"]
+    return next((c for c in candidates if c.is_dir()), candidates[0])
+
+
+BELGIAN = _shared_data() / "belgian-block-rpc3" / "belgian_block_20kph_pass02.rsp"
 LF_CHANNEL = "WFT1@LF_Z_Acceler.RN_1"
-CONTROLLERS = ("pid", "backstepping", "adaptive", "adaptive-identified", "adaptive-extended", "paper-gains")
+CONTROLLERS = (
+    "pid",
+    "pid-dp",
+    "backstepping",
+    "adaptive",
+    "adaptive-identified",
+    "adaptive-extended",
+    "paper-gains",
+)
 RIGS = {"nominal": (1.0, 1.0), "mismatched": (0.7, 1.2)}
 
 
 def belgian_reference(duration_s: float = 20.0) -> tuple[Any, Any]:
+    from roadlab_core.signal.harmonic_fit import fit_estimated
+    from roadlab_core.signal.preprocess import preprocess
     from server.recordings.readers import read_recording
-    from server.signal.harmonic_fit import fit_estimated
-    from server.signal.preprocess import preprocess
 
     rec = read_recording(BELGIAN, BELGIAN.name)
     ch = next(c for c in rec.channels if c.name == LF_CHANNEL)
@@ -93,31 +113,42 @@ def integration_error(ref: Any, n_ticks: int = 300, start_tick: int = 5000) -> l
     s = SimulatedRigSession(ref, plant, PRESETS["adaptive"], seed=3)
     s.advance(start_tick)
     y0 = s.state_vector
-    pending = s._udelay[0].copy()  # the command already on its way to the valve
+    io0 = s._udelay.copy()  # plant-side I/O state: the valve's input stage and last target
+    delay = plant.io_delay_ticks
+    pending = s._udelay[:delay].copy()  # the commands already on their way to the valve
+    t0 = float(s.t_s[start_tick])  # the null bias drifts with time
     s.advance(n_ticks)
     sent = s.recording(start_tick).u_v
-    applied = np.vstack([pending, sent[:-1]])  # one tick of I/O delay
+    applied = np.vstack([pending, sent[: n_ticks - delay]])  # the I/O delay's whole ticks
     x_loop = s.x_true()[start_tick:]
-    p = plant.to_array()
+    # the integrators are compared on the same ODE: the valve's input stage (threshold, play) and the
+    # fractional delay are tick-level maps outside it, so the comparison runs without them
+    ideal_io = dataclasses.replace(plant, valve_threshold=0.0, valve_hysteresis=0.0, io_delay_fraction=0.0)
+    p = ideal_io.to_array()
     y = y0.copy()
     radau = [y0[[Y_X, 6 + Y_X]]]
-    t0 = time.perf_counter()
+    wall0 = time.perf_counter()
     for k in range(n_ticks):
         sol = solve_ivp(
-            lambda t, z, u=applied[k]: rhs(z, u, p), (0, s.dt_s), y, method="Radau", rtol=1e-10, atol=1e-12
+            lambda t, z, u=applied[k], tk=t0 + k * s.dt_s: rhs(z, u, p, tk),
+            (0, s.dt_s),
+            y,
+            method="Radau",
+            rtol=1e-10,
+            atol=1e-12,
         )
         y = sol.y[:, -1]
         radau.append(y[[Y_X, 6 + Y_X]])
-    radau_s = time.perf_counter() - t0
+    radau_s = time.perf_counter() - wall0
     radau_x = np.array(radau)[:-1]  # positions at the start of each tick, like x_true
     out = []
     for n_sub in (1, 2, 4, 8):
-        xs = integrate_ticks(y0, applied, plant, s.dt_s, n_sub)[:-1][:, [Y_X, 6 + Y_X]]
+        xs = integrate_ticks(y0, applied, ideal_io, s.dt_s, n_sub, t0, io0)[:-1][:, [Y_X, 6 + Y_X]]
         err = xs - radau_x
         out.append({"n_sub": n_sub, "step_us": 1e6 * s.dt_s / n_sub, "max_error_m": float(np.max(np.abs(err))),
                     "rms_error_m": float(np.sqrt(np.mean(err**2)))})  # fmt: skip
     # the loop itself used DEFAULT_SUBSTEPS: check the replay reproduces it
-    replay = integrate_ticks(y0, applied, plant, s.dt_s, DEFAULT_SUBSTEPS)[:-1][:, [Y_X, 6 + Y_X]]
+    replay = integrate_ticks(y0, applied, plant, s.dt_s, DEFAULT_SUBSTEPS, t0, io0)[:-1][:, [Y_X, 6 + Y_X]]
     assert np.max(np.abs(replay - x_loop)) < 1e-12, "replay does not reproduce the closed loop"
     out.append({"radau_seconds": radau_s})
     return out
@@ -153,7 +184,7 @@ def main() -> int:
     for case in refs:
         for rig in RIGS:
             pick = {r["controller"]: r for r in rows if r["case"] == case and r["rig"] == rig}
-            for ctl in ("adaptive", "adaptive-identified", "adaptive-extended", "backstepping"):
+            for ctl in ("pid-dp", "adaptive", "adaptive-identified", "adaptive-extended", "backstepping"):
                 if pick[ctl]["status"] != "completed":
                     summary.append(
                         {"case": case, "rig": rig, "controller": ctl, "improvement_vs_pid_pct": None}

@@ -34,10 +34,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from roadlab_core.signal.harmonic_fit import fit_estimated, fit_fft_bins  # noqa: E402
+from roadlab_core.signal.preprocess import preprocess  # noqa: E402
+from roadlab_core.signal.segmented import fit_segmented  # noqa: E402
 from server.recordings.readers import read_recording  # noqa: E402
-from server.signal.harmonic_fit import fit_estimated, fit_fft_bins  # noqa: E402
-from server.signal.preprocess import preprocess  # noqa: E402
-from server.signal.segmented import fit_segmented  # noqa: E402
 
 BELGIAN = ROOT.parent / "shared" / "data" / "belgian-block-rpc3" / "belgian_block_20kph_pass02.rsp"
 BAND_HZ = (0.5, 25.0)

@@ -15,7 +15,7 @@ gain x1.2, default imperfections and bike) and the ISO 8608 class-C reference at
   on-line, warm      : a second "adaptive" run told the valve model identified by the batch
                        (BacksteppingGains.valve_model_*; estimates still start at 1)
 
-Errors are the worse of the two actuators, in % of the truth (plant.true_over_nominal()).
+Errors are the worse of the two actuators, in % of the truth (true / design model: sim.design.true_over_design).
 
     .venv/bin/python benchmarks/identification.py [--json] [--duration-s 20]
 """
@@ -35,16 +35,19 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from rig_worker.controllers.datasheet import RigDatasheet  # noqa: E402
 from rig_worker.controllers.hydraulic_id import identify_hydraulics  # noqa: E402
 from rig_worker.controllers.presets import PRESETS  # noqa: E402
 from rig_worker.controllers.spec import ControllerSpec, datasheet_valve_model  # noqa: E402
 from rig_worker.plant.params import PlantParams  # noqa: E402
+from rig_worker.sim.design import true_over_design  # noqa: E402
 from rig_worker.sim.road_reference import road_reference  # noqa: E402
 from rig_worker.sim.session import SimulationResult, simulate  # noqa: E402
-from server.signal.run_recording import ACTUATORS  # noqa: E402
-from server.signal.tracking import recording_metrics  # noqa: E402
+from roadlab_core.signal.tracking import recording_metrics  # noqa: E402
+from roadlab_core.wire.run_recording import ACTUATORS  # noqa: E402
 
-DATASHEET = PlantParams()  # 80 Hz, zeta 0.7, 1 tick: what the controller and the batch are told
+DATASHEET = RigDatasheet()  # 80 Hz, zeta 0.7, 1 tick: what the controller and the batch are told
+PLANT = PlantParams()  # the simulated rig before the rows change its true valve
 FACTORS = (0.7, 1.2)  # bulk modulus, valve gain: true / nominal
 ROWS: dict[str, dict[str, Any]] = {
     "valve 65 Hz": {"valve_freq_hz": 65.0},
@@ -77,7 +80,7 @@ def _online(ref: Any, plant: PlantParams, spec: ControllerSpec) -> tuple[dict[st
     if res.status == "completed":
         g = spec.backstepping
         final = res.theta_final
-        out["error_pct"] = _error_pct(final, plant.true_over_nominal())
+        out["error_pct"] = _error_pct(final, true_over_design(plant, DATASHEET))
         out["at_bound"] = {
             a: bool(np.any(np.isclose(final[i], g.theta_lo) | np.isclose(final[i], g.theta_hi)))
             for i, a in enumerate(ACTUATORS)
@@ -88,11 +91,10 @@ def _online(ref: Any, plant: PlantParams, spec: ControllerSpec) -> tuple[dict[st
 
 
 def run_row(ref: Any, valve: dict[str, Any]) -> dict[str, Any]:
-    plant = replace(DATASHEET, **valve).with_factors(*FACTORS)
-    truth = plant.true_over_nominal()
+    plant = replace(PLANT, **valve).with_factors(*FACTORS)
+    truth = true_over_design(plant, DATASHEET)
     row: dict[str, Any] = {"true_valve": {"freq_hz": plant.valve_freq_hz, "zeta": plant.valve_zeta,
                                           "delay_ticks": plant.io_delay_ticks}}  # fmt: skip
-    # the simulated plant's nominal() keeps its true valve: tell the controller the datasheet's
     row["online_datasheet"], recorded = _online(ref, plant, PRESETS["adaptive"].with_gains(**DATASHEET_VALVE))
     rec = recorded.recording
     t0 = time.perf_counter()

@@ -133,8 +133,13 @@ def run_api(path: Path) -> dict[str, float]:
             ROADLAB_DATABASE_URL=f"sqlite:///{tmp}/bench.sqlite3",
             ROADLAB_MAX_UPLOAD_BYTES=str(2**31),
         )
+        cli = [sys.executable, "-m", "roadlab_core.cli"]
+        subprocess.run([*cli, "user", "add", "bench", "--role", "engineer", "--no-password"], env=env, cwd=ROOT,
+                       check=True, capture_output=True)  # fmt: skip
+        token = subprocess.run([*cli, "token", "create", "--user", "bench"], env=env, cwd=ROOT, check=True,
+                               capture_output=True, text=True).stdout.strip()  # fmt: skip
         server = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)],
+            [sys.executable, "-m", "roadlab_core.cli", "serve", "--host", "127.0.0.1", "--port", str(port)],
             env=env,
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
@@ -155,7 +160,12 @@ def run_api(path: Path) -> dict[str, float]:
             base = _vm_hwm_mb(server.pid)
             t = time.perf_counter()
             with path.open("rb") as fh:
-                r = httpx.post(f"{url}/api/recordings", files={"file": (path.name, fh)}, timeout=600)
+                r = httpx.post(
+                    f"{url}/api/recordings",
+                    files={"file": (path.name, fh)},
+                    headers={"Authorization": f"Bearer {token}"},
+                    timeout=600,
+                )
             seconds = time.perf_counter() - t
             if r.status_code != 201:
                 raise RuntimeError(f"upload failed: {r.status_code} {r.text[:200]}")

@@ -53,9 +53,9 @@ def _lf_channel() -> tuple[np.ndarray, float]:
 
 
 def _models(quick: bool) -> list[tuple[str, Any, tuple[float, float]]]:
-    from server.signal.harmonic_fit import fit_estimated
-    from server.signal.preprocess import preprocess
-    from server.signal.segmented import fit_segmented
+    from roadlab_core.signal.harmonic_fit import fit_estimated
+    from roadlab_core.signal.preprocess import preprocess
+    from roadlab_core.signal.segmented import fit_segmented
 
     samples, fs = _lf_channel()
     win = preprocess(samples, fs, start_s=100.0, end_s=110.0)
@@ -68,7 +68,7 @@ def _models(quick: bool) -> list[tuple[str, Any, tuple[float, float]]]:
 
 
 def _shape_and_sample(source: Any, domain: tuple[float, float]) -> tuple[float, float, Any]:
-    from server.signal.reference import ShapingOptions, delayed_pair, shape_reference
+    from roadlab_core.signal.reference import ShapingOptions, delayed_pair, shape_reference
 
     opts = ShapingOptions(scale_to_fit=True, scale_to_velocity=True, scale_to_acceleration=True)
     t0 = time.perf_counter()
@@ -107,7 +107,7 @@ def reference_cases(quick: bool) -> list[dict[str, Any]]:
 
 
 def sampled_cases() -> list[dict[str, Any]]:
-    from server.signal.sampled_displacement import SampledDisplacement
+    from roadlab_core.signal.sampled_displacement import SampledDisplacement
 
     rng = np.random.default_rng(1)
     f = rng.uniform(0.5, 25.0, 30)

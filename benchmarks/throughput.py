@@ -36,9 +36,9 @@ TERMINAL = {"completed", "failed", "aborted", "interrupted"}
 class Reader(threading.Thread):
     """Reads run reports in a loop (one HTTP client, sequential) and records each latency [s]."""
 
-    def __init__(self, url: str, run_ids: list[int]) -> None:
+    def __init__(self, url: str, run_ids: list[int], token: str) -> None:
         super().__init__(daemon=True)
-        self.http = httpx.Client(base_url=url, timeout=30.0)
+        self.http = httpx.Client(base_url=url, timeout=30.0, headers={"Authorization": f"Bearer {token}"})
         self.run_ids = run_ids  # shared list, appended to as runs complete
         self.latencies: list[float] = []
         self.errors = 0
@@ -83,7 +83,7 @@ def scenario(
         # workers up (registered, kernels compiled) before the clock starts
         wait_for(lambda: all("registered as worker" in p.log() for p in procs), 120, "workers to register")
         completed: list[int] = list(seed_ids)
-        reader = Reader(server.url, completed)
+        reader = Reader(server.url, completed, server.create_admin())
         reader.start()
         t0 = time.monotonic()
         ids = [
@@ -127,7 +127,7 @@ def scenario(
 
 
 def idle_reads(server: ServerProcess, run_ids: list[int], seconds: float) -> dict[str, Any]:
-    reader = Reader(server.url, list(run_ids))
+    reader = Reader(server.url, list(run_ids), server.create_admin())
     reader.start()
     time.sleep(seconds)
     reader.stop.set()
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="roadlab-bench-") as tmp:
         server = ServerProcess(Path(tmp), lease_seconds=15.0)
         server.start()
-        api = Api(server.url)
+        api = server.api()
         try:
             rig = api.post("/api/rigs", {"name": "sim-bench", "kind": "sim"})
             ref = api._check(

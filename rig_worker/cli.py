@@ -2,9 +2,12 @@
 
     roadlab worker --server URL --rig sim|udp://HOST:PORT [--rig-name NAME]
                    [--viser-port 8080] [--viser-host 127.0.0.1] [--no-viser] [--real-time]
+                   [--rt-priority N] [--cpu N]
 
 SIGTERM or Ctrl-C: the run in flight fades out, is uploaded as `aborted`, and the worker
-exits 0. Simulated runs execute as fast as the simulator allows unless `--real-time`.
+exits 0. Simulated runs execute as fast as the simulator allows unless `--real-time`; a udp
+rig always runs in real time over the rig link (docs/rig-link.md), its loop thread optionally
+pinned to a CPU (`--cpu`) and at SCHED_FIFO priority (`--rt-priority`) where the OS allows.
 """
 
 from __future__ import annotations
@@ -13,9 +16,11 @@ import argparse
 import logging
 import signal
 import sys
+import time
 from typing import Any
 
-from server.cli import CliError
+from roadlab_core.cli import CliError
+from roadlab_core.server_token import TOKEN_ENV, add_token_argument, read_token
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,10 +49,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--chunk-s", type=float, default=0.1, help="simulated time per loop chunk [s] (default 0.1)"
     )
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        help="udp: SCHED_FIFO priority 1..99 of the loop thread, where allowed",
+    )
+    parser.add_argument("--cpu", type=int, default=None, help="udp: pin the loop thread to this CPU")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    add_token_argument(parser)
 
 
 def _validate(args: argparse.Namespace) -> tuple[str, str | None, str]:
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
     from rig_worker.backends.base import parse_rig_url
 
     if not args.server.startswith(("http://", "https://")):
@@ -63,22 +77,24 @@ def _validate(args: argparse.Namespace) -> tuple[str, str | None, str]:
         raise CliError(f"--viser-port must be in 1..65535, got {args.viser_port}")
     if args.max_runs is not None and args.max_runs < 1:
         raise CliError("--max-runs must be at least 1")
+    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+        raise CliError("--rt-priority must be in 1..99")
     if not 0.001 <= args.chunk_s <= 1.0:
         raise CliError("--chunk-s must be between 0.001 and 1 s")
     return kind, address, name
 
 
-def _backend(kind: str, address: str | None) -> Any:
+def _backend(kind: str, address: str | None, args: argparse.Namespace) -> Any:
+    # only the chosen backend is imported: the simulated one loads the compiled plant, the udp one the link
     if kind == "sim":
         from rig_worker.backends.sim import SimRigBackend
 
         return SimRigBackend()
     from rig_worker.backends.udp import UdpRigBackend
+    from rig_worker.link.timing import RealTimeOptions
 
     assert address is not None
-    raise CliError(
-        f"{UdpRigBackend(address).describe()}: the UDP rig link is not implemented yet (later issue)"
-    )
+    return UdpRigBackend(address, RealTimeOptions(cpu=args.cpu, rt_priority=args.rt_priority))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -89,12 +105,19 @@ def run(args: argparse.Namespace) -> int:
         stream=sys.stderr,
     )
     logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request is noise
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
     from rig_worker.client import ApiError, WorkerClient
     from rig_worker.worker import Worker, WorkerConfig
-    from server import __version__
+    from roadlab_core import __version__
 
-    backend = _backend(kind, address)
-    client = WorkerClient(args.server)
+    token = read_token(args.token_file)
+    if token is None:
+        raise CliError(
+            f"no worker token: give --token-file FILE or set {TOKEN_ENV}"
+            f" (create one with `roadlab token create --user NAME --rig {name}`)"
+        )
+    backend = _backend(kind, address, args)
+    client = WorkerClient(args.server, token=token)
     worker: Worker | None = None
     stop_reason = ""
 
@@ -110,13 +133,29 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
+    log = logging.getLogger("roadlab.worker")
+    log.info(
+        "compiling the closed-loop kernel (numba; cached on disk, so only a machine's first start waits, "
+        "about 1-2 min)"
+    )
+    t0 = time.monotonic()
     backend.warm_up()
+    log.info("loop ready in %.1f s; registering rig %r with %s", time.monotonic() - t0, name, args.server)
+    if kind == "udp" and args.rt_priority is not None:
+        # every other thread of the worker (heartbeat, live view, HTTP) inherits SCHED_FIFO one below the
+        # loop thread, set after the warm-up's compile: a thread holding the interpreter lock the loop
+        # needs is then never preempted by other processes (priority inversion through the GIL)
+        from rig_worker.link.timing import RealTimeOptions, apply_real_time
+
+        apply_real_time(RealTimeOptions(rt_priority=max(1, args.rt_priority - 1)))
     live_view = None
     if not args.no_viser:
-        from rig_worker.live_view import LiveView
+        from rig_worker.live_view import LiveView  # viser is imported only when a live view is wanted
 
         try:
             live_view = LiveView.start(host=args.viser_host, port=args.viser_port)
+            live_view.server_url = args.server.rstrip("/")  # replays of stored runs
+            live_view.server_token = token
         except OSError as exc:
             client.close()
             raise CliError(f"live view cannot bind {args.viser_host}:{args.viser_port}: {exc}") from None

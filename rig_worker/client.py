@@ -21,6 +21,14 @@ import httpx
 log = logging.getLogger("roadlab.worker.client")
 
 
+UPLOAD_CONFIRM_S = 600.0  # keep retrying a result upload this long for the server's answer [s]
+# ... but only this long (or to the lease's end) once the worker is stopping: past the lease's end
+# (15 s by default) the server ends the run `interrupted` and refuses the upload anyway, and a
+# worker whose demo or service manager is gone must not linger [s]
+STOPPING_UPLOAD_CONFIRM_S = 20.0
+UPLOAD_TIMEOUT_S = 120.0  # one upload attempt may take this long (a large recording, a busy server) [s]
+
+
 class ApiError(Exception):
     """The server refused a request (4xx): `status` and the server's `detail`."""
 
@@ -72,9 +80,12 @@ class WorkerClient:
         timeout_s: float = 10.0,
         backoff: Backoff = Backoff(),
         stop: threading.Event | None = None,
+        token: str | None = None,
     ) -> None:
         self.base_url = base_url.rstrip("/")
         self.http = http or httpx.Client(base_url=self.base_url, timeout=timeout_s)
+        # the worker token (rig-bound): sent with every request, also on a shared `http` client
+        self.auth_headers = {"Authorization": f"Bearer {token}"} if token else {}
         self.backoff = backoff
         self.stop = stop or threading.Event()
 
@@ -103,7 +114,7 @@ class WorkerClient:
         while True:
             attempt += 1
             try:
-                resp = self.http.request(method, url, **kwargs)
+                resp = self.http.request(method, url, headers=self.auth_headers, **kwargs)
             except httpx.TransportError as exc:
                 problem = f"{exc.__class__.__name__}: {exc}"
             else:
@@ -191,15 +202,35 @@ class WorkerClient:
     def upload_result(
         self, run_id: int, meta: dict[str, Any], recording: bytes, *, deadline: Callable[[], float]
     ) -> dict[str, Any]:
+        """Upload until the server answers: a timed-out attempt may have been stored, and the server
+        treats a repeat with the same lease token and content as the same upload (`duplicate`), so
+        retrying is safe. Transport errors and 5xx are retried past the lease deadline, for up to
+        UPLOAD_CONFIRM_S: only the server can say whether the lease is gone (409) or the result is in;
+        once the worker is stopping, for up to STOPPING_UPLOAD_CONFIRM_S after the stop (or the lease's end)."""
         files = {"recording": ("recording.npz", recording, "application/octet-stream")}
+        confirm_until = time.monotonic() + UPLOAD_CONFIRM_S
+        stop_seen: list[float] = []
+
+        def until() -> float:
+            # a stopping worker (SIGTERM, its parent gone: roadlab_core.cli) gives the server
+            # STOPPING_UPLOAD_CONFIRM_S more, not ten minutes: then the lease expires and the server
+            # ends the run `interrupted` (a physical rig's is never retried), and no worker lingers
+            limit = max(deadline(), confirm_until)
+            if self.stop.is_set():
+                if not stop_seen:
+                    stop_seen.append(time.monotonic())
+                limit = min(limit, max(deadline(), stop_seen[0] + STOPPING_UPLOAD_CONFIRM_S))
+            return limit
+
         resp = self._request(
             "upload result",
             "POST",
             f"/api/runs/{run_id}/result",
             data={"meta": json.dumps(meta, allow_nan=False)},
             files=files,
-            deadline=deadline,
+            deadline=until,
             fenced=True,
             stoppable=False,
+            timeout=httpx.Timeout(UPLOAD_TIMEOUT_S, connect=10.0),
         )
         return resp.json() if resp.content else {}

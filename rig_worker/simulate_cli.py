@@ -10,6 +10,7 @@ the worker runs for simulated rigs.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -19,13 +20,15 @@ from typing import Any
 
 import numpy as np
 
-from server.cli import CliError
+from roadlab_core.cli import CliError
+from roadlab_core.loop_rate import LOOP_RATE_HZ
 
 CONTROLLER_CHOICES = (
     "adaptive",
     "adaptive-identified",
     "backstepping",
     "pid",
+    "pid-dp",
     "adaptive-extended",
     "paper-gains",
 )
@@ -35,7 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--reference", required=True, type=Path, help="CSV with columns t [s], x_front [m], x_rear [m]"
     )
-    parser.add_argument("--controller", default="adaptive", choices=CONTROLLER_CHOICES)
+    # the default (= rig_worker.controllers.presets.DEFAULT, held by a test; not imported: --help stays
+    # light) is the best preset on held-out rigs among those stable with the margin (docs/simulation.md)
+    parser.add_argument("--controller", default="backstepping", choices=CONTROLLER_CHOICES)
     parser.add_argument(
         "--bulk-modulus-factor", type=float, default=1.0, help="true / nominal oil bulk modulus"
     )
@@ -50,6 +55,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--io-delay-ticks", type=int, default=None, help="true I/O delay in loop ticks (datasheet 1)"
     )
     parser.add_argument(
+        "--plant",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="set a parameter of the TRUE simulated rig (repeatable); the keys, ranges and messages of a "
+        "sim rig's `plant` in the API (roadlab_core/rig_description.py, docs/simulation.md)",
+    )
+    parser.add_argument(
         "--identify",
         action="store_true",
         help="identify valve dynamics, delay and f1, f2, f3 from the run's record (batch, hydraulic_id)",
@@ -60,7 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-bike", action="store_true", help="actuators without the motorcycle on them")
     parser.add_argument("--substeps", type=int, default=None, help="RK4 sub-steps per loop tick (default 4)")
-    parser.add_argument("--rate-hz", type=float, default=1000.0, help="loop rate [Hz]")
+    parser.add_argument("--rate-hz", type=float, default=LOOP_RATE_HZ, help="loop rate [Hz]")
     parser.add_argument("--fade-s", type=float, default=None, help="fade-in/out duration [s] (default 1)")
     parser.add_argument(
         "--scale-to-fit", action="store_true", help="scale down to the rig's limits instead of refusing"
@@ -72,10 +85,12 @@ def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
-def _build_reference(args: argparse.Namespace, stroke_m: float) -> Any:
-    from server.signal.envelope import RigEnvelope
-    from server.signal.reference import ShapingOptions, reference_from_table
-    from server.signal.sampled_displacement import read_displacement_csv
+def _build_reference(args: argparse.Namespace, plant: dict[str, Any]) -> Any:
+    """The reference shaped to the envelope of THIS plant: the one the server gives a sim rig with it."""
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
+    from roadlab_core.signal.envelope import envelope_for_plant
+    from roadlab_core.signal.reference import ShapingOptions, reference_from_table
+    from roadlab_core.signal.sampled_displacement import read_displacement_csv
 
     path: Path = args.reference
     if not path.is_file():
@@ -86,14 +101,21 @@ def _build_reference(args: argparse.Namespace, stroke_m: float) -> Any:
         options["fade_s"] = args.fade_s
     if args.scale_to_fit:
         options.update(scale_to_fit=True, scale_to_velocity=True, scale_to_acceleration=True)
-    shaped = reference_from_table(table, RigEnvelope(stroke_m=stroke_m), ShapingOptions(**options))
-    return shaped.sample(args.rate_hz)
+    try:
+        envelope = envelope_for_plant(plant)
+    except ValueError as exc:
+        raise CliError(f"--plant: {exc}") from None
+    shaped = reference_from_table(table, envelope, ShapingOptions(**options))
+    return shaped.sample(args.rate_hz), envelope
 
 
 def run(args: argparse.Namespace) -> int:
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
     from rig_worker.controllers.presets import preset
     from rig_worker.plant.params import PlantParams
+    from rig_worker.sim.design import datasheet_for
     from rig_worker.sim.session import DEFAULT_SUBSTEPS, simulate
+    from roadlab_core.rig_description import DATASHEET_VALUES
 
     for name in ("bulk_modulus_factor", "valve_gain_factor"):
         value = getattr(args, name)
@@ -106,23 +128,30 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--substeps must be in 1..100, got {n_sub}")
     # the rig as designed (datasheet valve); the --valve-* and --io-delay-ticks options change only the true one
     designed = PlantParams(imperfections=not args.no_imperfections, with_bike=not args.no_bike)
-    plant = replace(
-        designed,
-        bulk_modulus_factor=args.bulk_modulus_factor,
-        valve_gain_factor=args.valve_gain_factor,
+    true_values: dict[str, Any] = {
+        "bulk_modulus_factor": args.bulk_modulus_factor,
+        "valve_gain_factor": args.valve_gain_factor,
         **_true_valve(args),
-    )
-    samples = _build_reference(args, plant.stroke_m)
-    controller = preset(args.controller)
-    if controller.kind == "backstepping" and controller.backstepping.identifier:
-        controller = controller.with_gains(**_datasheet_valve_model(controller.backstepping, designed))
+    }
+    options = _plant_options(args, set(true_values))
+    true_values.update(options)
     try:
-        result = simulate(samples, plant, controller, seed=args.seed, n_sub=n_sub)
+        designed = replace(designed, **{k: v for k, v in options.items() if k not in DATASHEET_VALUES})
+        plant = replace(designed, **true_values)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    flags = {"imperfections": not args.no_imperfections, "with_bike": not args.no_bike}
+    samples, envelope = _build_reference(args, {**flags, **options})
+    controller = preset(args.controller)
+    datasheet = datasheet_for(designed)  # the controller's design model: never the true rig
+    try:
+        result = simulate(samples, plant, controller, seed=args.seed, n_sub=n_sub, datasheet=datasheet)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     report = result_report(result)
+    report["envelope"] = envelope.to_dict()  # what the reference was shaped to: the server's for this plant
     if args.identify:
-        report["identification"] = identification_report(result, designed)
+        report["identification"] = identification_report(result, datasheet)
     if args.json:
         sys.stdout.write(json.dumps(report) + "\n")
     else:
@@ -132,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _true_valve(args: argparse.Namespace) -> dict[str, Any]:
     """The true valve's fields that differ from the datasheet, checked against the ranges the simulation resolves."""
-    from server.rigs.plant_options import PLANT_PARAMETERS  # the same ranges a sim rig's plant gets
+    from roadlab_core.rig_description import PLANT_PARAMETERS  # the same ranges a sim rig's plant gets
 
     out: dict[str, Any] = {}
     for name in ("valve_freq_hz", "valve_zeta", "io_delay_ticks"):
@@ -146,24 +175,37 @@ def _true_valve(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _datasheet_valve_model(gains: Any, designed: Any) -> dict[str, Any]:
-    """The on-line identifier's valve model: the datasheet's unless the preset names one (never the true valve)."""
-    from rig_worker.controllers.spec import datasheet_valve_model
+def _plant_options(args: argparse.Namespace, flagged: set[str]) -> dict[str, Any]:
+    """The --plant KEY=VALUE options, checked with the API's own function and messages."""
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
+    from roadlab_core.rig_description import parse_plant_assignment
 
-    return {k: v for k, v in datasheet_valve_model(designed).items() if getattr(gains, k) is None}
+    out: dict[str, Any] = {}
+    for text in args.plant:
+        try:
+            key, value = parse_plant_assignment(text)
+        except ValueError as exc:
+            raise CliError(f"--plant: {exc}") from None
+        flag = f"--{key.replace('_', '-')}"
+        if key in flagged and key in ("valve_freq_hz", "valve_zeta", "io_delay_ticks"):
+            raise CliError(f"--plant: {key} is also given as {flag}; give it once")
+        out[key] = value
+    return out
 
 
 def identification_report(result: Any, designed: Any) -> dict[str, Any]:
     """Batch identification of the run (valve, delay, theta) vs the truth; {"error": ...} when it cannot be done."""
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
     from rig_worker.controllers.hydraulic_id import identify_hydraulics
     from rig_worker.controllers.spec import THETA_NAMES
+    from rig_worker.sim.design import true_over_design
 
     rec = result.recording
     try:
         ident = identify_hydraulics(rec.x_m, rec.p_a_pa, rec.p_b_pa, rec.u_v, result.dt_s, designed)
     except ValueError as exc:
         return {"error": str(exc)}
-    truth = result.plant.true_over_nominal()
+    truth = true_over_design(result.plant, designed)
     report: dict[str, Any] = {
         "true_valve": {
             "valve_freq_hz": result.plant.valve_freq_hz,
@@ -187,8 +229,9 @@ def identification_report(result: Any, designed: Any) -> dict[str, Any]:
 
 def result_report(result: Any) -> dict[str, Any]:
     """JSON-ready summary of a SimulationResult (metrics None where a value is not finite)."""
-    from server.signal.run_recording import ACTUATORS
-    from server.signal.tracking import tracking_metrics
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
+    from roadlab_core.signal.tracking import tracking_metrics
+    from roadlab_core.wire.run_recording import ACTUATORS
 
     rec = result.recording
     names = list(rec.theta_names)
@@ -221,9 +264,13 @@ def result_report(result: Any) -> dict[str, Any]:
             "valve_freq_hz": result.plant.valve_freq_hz,
             "valve_zeta": result.plant.valve_zeta,
             "io_delay_ticks": result.plant.io_delay_ticks,
+            "double_rod": result.plant.double_rod,
+            "valve_null_bias": result.plant.valve_null_bias,
             "imperfections": result.plant.imperfections,
             "with_bike": result.plant.with_bike,
         },
+        # what the controller was built from (the lab's datasheet), never the simulated truth above
+        "design_model": dataclasses.asdict(result.datasheet) if result.datasheet is not None else None,
         "actuators": actuators,
         "ticks_done": result.ticks_done,
         "ticks_planned": result.ticks_planned,

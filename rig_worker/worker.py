@@ -1,40 +1,50 @@
 """The rig worker: register, then claim -> pre-flight -> run in chunks -> upload, until told to stop.
 
 In the spirit of procrastinate's worker: one main loop on the main thread, a heartbeat in
-its own thread for the run in flight, a stop event set by SIGTERM/SIGINT that leads to a
-graceful fade-out and an upload (or, for a run claimed but not yet started, its release back
-to the queue), and a failed side task (heartbeat, live view) stops the worker. The loop
-never waits on the live view. Lease rules (docs/worker-protocol.md): a 409 or a lease that
-could not be renewed in time stops driving at once (fade) and nothing is uploaded; transport
-errors and 5xx are retried until the lease would be lost.
+its own thread for the run in flight (`rig_worker.lease`), a stop event set by SIGTERM/SIGINT
+that leads to a graceful fade-out and an upload (or, for a run claimed but not yet started,
+its release back to the queue), and a failed side task (heartbeat, live view) stops the
+worker. The loop never waits on the live view. Lease rules (docs/worker-protocol.md): a 409
+or a lease that could not be renewed in time stops driving at once (fade) and nothing is
+uploaded; transport errors and 5xx are retried until the lease would be lost.
+
+One run is one `RunContext` (rig_worker.run_context): the claim parsed once into a typed
+`Claim`, the lease, the heartbeat, the rig session. The steps of a run (prepare, start,
+drive) only decide how it ends; `_settle`, in the `finally` of `execute`, is the one place
+that writes the outcome (upload, release, or nothing when the lease is lost).
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import os
 import socket
 import threading
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
 
 from rig_worker.backends.base import BackendUnavailable, RigBackend, RigSession, RunSpec
 from rig_worker.client import ApiError, GaveUp, LeaseLostError, WorkerClient
+from rig_worker.lease import Heartbeat, LeaseClock
+from rig_worker.run_context import LEASE_LOST, RELEASED, RunContext, RunEnd, verdict
+from rig_worker.run_metrics import RunningMetrics
 from rig_worker.safety import runtime as rt
 from rig_worker.safety.config import preflight_envelope, supervisor_limits
-from rig_worker.safety.preflight import ReferenceSamples, run_preflight
-from rig_worker.safety.trips import ResetRefused, reset, trip_record, trip_records
-from server.signal.run_recording import RunRecording
+from rig_worker.safety.preflight import run_preflight
+from rig_worker.safety.trips import ResetRefused, reset, trip_record
+from roadlab_core.errors import InvalidInput
+from roadlab_core.json_safe import json_safe
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.wire.claim import Claim
+from roadlab_core.wire.reference_samples import ReferenceSamples
 
 log = logging.getLogger("roadlab.worker")
 
-LOOP_RATE_HZ = 1000.0
 # trips that say nothing about the rig's health: they do not latch across runs
 _NOT_RIG_FAULTS = frozenset({rt.TRIP_OPERATOR_ABORT, rt.TRIP_STOP_SIGNAL, rt.TRIP_LEASE_LOST})
 
@@ -67,108 +77,6 @@ class RunOutcome:
     status: str  # completed | failed | aborted | lease_lost | released (back to the queue, never started)
     reason: str
     uploaded: bool
-
-
-class _LeaseClock:
-    """Local estimate of the lease: valid until (time of the last renewal request) + lease_seconds."""
-
-    def __init__(self, lease_seconds: float, margin_s: float) -> None:
-        self.lease_seconds = lease_seconds
-        self.margin_s = min(margin_s, 0.25 * lease_seconds)
-        self._renewed_at = time.monotonic()
-        self._lock = threading.Lock()
-
-    def reset(self, sent_at: float) -> None:
-        with self._lock:
-            self._renewed_at = sent_at
-
-    def renewed(self, sent_at: float) -> None:
-        with self._lock:
-            self._renewed_at = max(self._renewed_at, sent_at)
-
-    def deadline(self) -> float:
-        with self._lock:
-            return self._renewed_at + self.lease_seconds - self.margin_s
-
-
-class _RunningMetrics:
-    """Running tracking metrics per actuator from chunk windows: RMSE, max |e|, u_rms."""
-
-    def __init__(self) -> None:
-        self.n = 0
-        self.sum_e2 = np.zeros(2)
-        self.sum_u2 = np.zeros(2)
-        self.max_e = np.zeros(2)
-
-    def add(self, window: dict[str, np.ndarray]) -> None:
-        e = window["ref_x_m"] - window["x_m"]
-        u = window["u_v"]
-        finite = np.isfinite(e).all(axis=1) & np.isfinite(u).all(axis=1)
-        e, u = e[finite], u[finite]
-        if e.shape[0] == 0:
-            return
-        self.n += e.shape[0]
-        self.sum_e2 += np.sum(e * e, axis=0)
-        self.sum_u2 += np.sum(u * u, axis=0)
-        self.max_e = np.maximum(self.max_e, np.max(np.abs(e), axis=0))
-
-    def as_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for i, name in enumerate(("front", "rear")):
-            n = max(self.n, 1)
-            out[name] = {
-                "rmse_m": float(math.sqrt(self.sum_e2[i] / n)),
-                "max_error_m": float(self.max_e[i]),
-                "u_rms_v": float(math.sqrt(self.sum_u2[i] / n)),
-            }
-        return out
-
-
-class _Heartbeat(threading.Thread):
-    """Heartbeats the run in flight; flags abort requests and lost leases for the main loop."""
-
-    def __init__(
-        self, worker: Worker, run_id: int, token: str, lease: _LeaseClock, interval_s: float
-    ) -> None:
-        super().__init__(name=f"heartbeat-run-{run_id}", daemon=True)
-        self.worker = worker
-        self.run_id = run_id
-        self.token = token
-        self.lease = lease
-        self.interval_s = interval_s
-        self.progress: dict[str, Any] | None = None  # replaced whole by the main loop (atomic)
-        self.finished = threading.Event()
-        self.abort_requested = threading.Event()
-        self.lease_lost = threading.Event()
-        self.lease_lost_reason = ""
-        self.error: BaseException | None = None
-
-    def run(self) -> None:
-        try:
-            while not self.finished.wait(self.interval_s):
-                sent_at = time.monotonic()
-                try:
-                    resp = self.worker.client.heartbeat(
-                        self.run_id, self.token, self.progress, deadline=self.lease.deadline
-                    )
-                except LeaseLostError as exc:
-                    self._lost(f"server says the lease is lost: {exc.detail}")
-                    return
-                except GaveUp as exc:
-                    self._lost(f"lease could not be renewed in time: {exc}")
-                    return
-                self.lease.renewed(sent_at)
-                if resp.get("abort_requested"):
-                    self.abort_requested.set()
-        except BaseException as exc:  # a failed side task stops the worker
-            self.error = exc
-            log.error("heartbeat task failed: %s", "".join(traceback.format_exception(exc)))
-            self.worker.side_task_failed(f"heartbeat task failed: {exc.__class__.__name__}: {exc}")
-
-    def _lost(self, reason: str) -> None:
-        self.lease_lost_reason = reason
-        self.lease_lost.set()
-        log.warning("run %s: %s; stopping (fade out), nothing will be uploaded", self.run_id, reason)
 
 
 class Worker:
@@ -239,6 +147,22 @@ class Worker:
                 claim = self.client.claim(self._worker_id())
             except GaveUp:
                 break
+            except ApiError as exc:
+                if exc.status == 409:  # the run vanished while it was claimed: nothing claimed, poll on
+                    log.warning("%s", exc)
+                    self.stop_event.wait(self.config.idle_poll_min_s)
+                    continue
+                if exc.status != 404:
+                    raise
+                # the server does not know this worker (a restart on a fresh or restored database): the
+                # rig is still here, so register again (a udp rig the server no longer has ends the worker)
+                log.warning("%s: registering again", exc)
+                self.stop_event.wait(self.config.idle_poll_min_s)
+                try:
+                    self._register()
+                except GaveUp:
+                    break
+                continue
             if claim is None:
                 self.stop_event.wait(delay)
                 delay = min(delay * 2.0, self.config.idle_poll_max_s)
@@ -280,163 +204,144 @@ class Worker:
         self.on_event("registered", info)
 
     # ---- one run ----------------------------------------------------------------------------
-    def execute(self, claim: dict[str, Any], claimed_at: float | None = None) -> RunOutcome:
-        """Execute one claimed run to its end, upload its result (unless the lease is lost).
+    def execute(self, claim: dict[str, Any] | Claim, claimed_at: float | None = None) -> RunOutcome:
+        """Execute one claimed run to its end and write its outcome (unless the lease is lost).
 
+        claim: the claim response (JSON) or an already parsed Claim.
         claimed_at: time.monotonic() when the claim request was sent (the lease's earliest start).
         """
-        run = claim["run"]
-        run_id = int(run["id"])
-        token = str(claim["lease_token"])
-        lease = _LeaseClock(self.lease_seconds, self.config.lease_margin_s)
+        lease_of = (claim.run_id, claim.lease_token) if isinstance(claim, Claim) else Claim.lease_of(claim)
+        if lease_of is None:  # not even whose lease it is: nothing can be written, the lease runs out
+            log.error("claim could not be read (no run id / lease token): %r", claim)
+            return RunOutcome(-1, LEASE_LOST, "claim could not be read: no run id or lease token", False)
+        run_id, token = lease_of
+        lease = LeaseClock(self.lease_seconds, self.config.lease_margin_s)
         if claimed_at is not None:
             lease.reset(claimed_at)
-        heartbeat = _Heartbeat(self, run_id, token, lease, self.heartbeat_interval_s)
+        heartbeat = Heartbeat(
+            self.client, run_id, token, lease, self.heartbeat_interval_s, self.side_task_failed
+        )
+        ctx = RunContext(run_id, token, lease, heartbeat)
         heartbeat.start()
         log.info("claimed run %s", run_id)
         self.on_event("claimed", {"run_id": run_id})
         self._gui_abort.clear()
         try:
-            return self._execute(claim, run_id, token, lease, heartbeat)
+            try:
+                ctx.claim = claim if isinstance(claim, Claim) else Claim.from_json(claim)
+            except InvalidInput as exc:
+                ctx.end("failed", f"worker could not read the claim: {exc}")
+            else:
+                ctx.rig = self._rig_for(ctx.claim)
+                self._run(ctx)
         except Exception as exc:  # a bug here must not lose the run silently: fail it with the reason
             log.error("run %s: worker error: %s", run_id, "".join(traceback.format_exception(exc)))
-            reason = f"worker error: {exc.__class__.__name__}: {exc}"
-            return self._finish(run_id, token, lease, heartbeat, "failed", reason, [], _empty_recording(), {})
+            ctx.end("failed", f"worker error: {exc.__class__.__name__}: {exc}")
         finally:
-            heartbeat.finished.set()
-            heartbeat.join(timeout=5.0)
+            try:
+                outcome = self._settle(ctx)
+            finally:
+                heartbeat.stop()
+        return outcome
 
-    def _execute(
-        self, claim: dict[str, Any], run_id: int, token: str, lease: _LeaseClock, heartbeat: _Heartbeat
-    ) -> RunOutcome:
+    def _rig_for(self, claim: Claim) -> dict[str, Any]:
+        """The registered rig record with the claim's view of it on top (the claim is newer)."""
         rig = dict(self.rig)
-        for key in ("geometry", "limits", "plant", "imperfections"):
-            if claim.get(key) is not None:
-                rig[key] = claim[key]
+        rig["geometry"] = dict(claim.geometry)
+        rig["limits"] = dict(claim.limits)
+        if claim.plant is not None:
+            rig["plant"] = dict(claim.plant)
+        if claim.imperfections is not None:
+            rig["imperfections"] = dict(claim.imperfections)
+        return rig
+
+    def _run(self, ctx: RunContext) -> None:
+        """Prepare, start and drive the run; decides how it ends (ctx.end), writes nothing."""
+        assert ctx.claim is not None
         if self.stop_event.is_set():
-            return self._release(run_id, token, lease, heartbeat)
-        prepared = self._prepare(claim, run_id, rig, lease)
-        if self.stop_event.is_set():  # a refusal now may just be the stop (a download given up)
-            if not isinstance(prepared, str):
-                prepared[0].close()
-            return self._release(run_id, token, lease, heartbeat)
-        if isinstance(prepared, str):  # refused before the rig moved
-            return self._finish(
-                run_id, token, lease, heartbeat, "failed", prepared, [], _empty_recording(), {}
-            )
-        session, spec = prepared
+            ctx.end(RELEASED, self.stop_reason or "stop requested")
+            return
+        refusal = self._prepare(ctx)
         try:
-            if heartbeat.abort_requested.is_set():
-                reason = "operator abort before the run started; the rig never moved"
-                return self._finish(
-                    run_id, token, lease, heartbeat, "aborted", reason, [], _empty_recording(), {}
-                )
-            try:
-                self.client.start(run_id, token, deadline=lease.deadline)
-            except (LeaseLostError, GaveUp) as exc:
-                return RunOutcome(run_id, "lease_lost", f"could not start: {exc}", False)
-            self.on_event("started", {"run_id": run_id})
-            try:
-                metrics = self._drive(session, spec, run_id, heartbeat)
-            except Exception as exc:  # a backend/controller bug: the run fails, the worker goes on
-                log.error("run %s: loop error: %s", run_id, "".join(traceback.format_exception(exc)))
-                session.request(rt.TRIP_STOP_SIGNAL)
-                reason = f"worker error during the run: {exc.__class__.__name__}: {exc}"
-                events = trip_records(session.state, session.limits)
-                return self._finish(
-                    run_id, token, lease, heartbeat, "failed", reason, events, session.recording(), {}
-                )
-            if heartbeat.lease_lost.is_set():
-                return RunOutcome(run_id, "lease_lost", heartbeat.lease_lost_reason, False)
-            status, reason = _verdict(session, self.stop_reason)
-            events = trip_records(session.state, session.limits)
-            if int(session.state[rt.S_TRIP_CODE]) not in _NOT_RIG_FAULTS and events:
-                self._latched = (session.state.copy(), session.limits.copy(), run_id)
-            return self._finish(
-                run_id, token, lease, heartbeat, status, reason, events, session.recording(), metrics
-            )
+            if self.stop_event.is_set():  # a refusal now may just be the stop (a download given up)
+                ctx.end(RELEASED, self.stop_reason or "stop requested")
+            elif refusal is not None:  # refused before the rig moved
+                ctx.end("failed", refusal)
+            elif ctx.heartbeat.abort_requested.is_set():
+                ctx.end("aborted", "operator abort before the run started; the rig never moved")
+            else:
+                self._start_and_drive(ctx)
         finally:
-            session.close()
+            if ctx.session is not None:
+                ctx.session.close()  # the rig is left safe before anything is uploaded
 
-    def _release(self, run_id: int, token: str, lease: _LeaseClock, heartbeat: _Heartbeat) -> RunOutcome:
-        """Stopping before the run started: hand it back to the queue (no retry is counted). A server
-        without the release call gets the run ended `aborted` instead, as before it had one."""
-        heartbeat.finished.set()  # a heartbeat after the release would only meet a 409
-        heartbeat.join(timeout=5.0)
-        if heartbeat.lease_lost.is_set():
-            return RunOutcome(run_id, "lease_lost", heartbeat.lease_lost_reason, False)
-        why = self.stop_reason or "stop requested"
+    def _start_and_drive(self, ctx: RunContext) -> None:
+        assert ctx.session is not None and ctx.spec is not None
+        session = ctx.session
         try:
-            self.client.release(run_id, token, deadline=lease.deadline)
-        except LeaseLostError as exc:
-            log.warning("run %s: release refused, lease lost: %s", run_id, exc.detail)
-            return RunOutcome(run_id, "lease_lost", f"release refused: {exc.detail}", False)
-        except GaveUp as exc:  # the lease runs out and the server interrupts (and retries) the run
-            log.warning("run %s: release gave up: %s", run_id, exc)
-            return RunOutcome(run_id, "lease_lost", str(exc), False)
-        except ApiError as exc:
-            log.warning("run %s: release refused (%s); ending it aborted instead", run_id, exc)
-            reason = f"worker stopped before the run started ({why}); the rig never moved"
-            return self._finish(
-                run_id, token, lease, heartbeat, "aborted", reason, [], _empty_recording(), {}
-            )
-        log.info("run %s released back to the queue before it started (%s)", run_id, why)
-        self.on_event("released", {"run_id": run_id})
-        return RunOutcome(run_id, "released", f"released to the queue before it started ({why})", False)
+            self.client.start(ctx.run_id, ctx.token, deadline=ctx.lease.deadline)
+        except (LeaseLostError, GaveUp) as exc:
+            ctx.end(LEASE_LOST, f"could not start: {exc}")
+            return
+        self.on_event("started", {"run_id": ctx.run_id})
+        try:
+            metrics = self._drive(ctx)
+        except Exception as exc:  # a backend/controller bug: the run fails, the worker goes on
+            log.error("run %s: loop error: %s", ctx.run_id, "".join(traceback.format_exception(exc)))
+            session.request(rt.TRIP_STOP_SIGNAL)
+            ctx.end_from_session("failed", f"worker error during the run: {exc.__class__.__name__}: {exc}")
+            return
+        metrics.update(session.diagnostics())  # e.g. a physical rig's loop timing and link counters
+        status, reason = verdict(session, self.stop_reason)
+        ctx.end_from_session(status, reason, metrics)
+        if int(session.state[rt.S_TRIP_CODE]) not in _NOT_RIG_FAULTS and ctx.ended and ctx.ended.events:
+            self._latched = (session.state.copy(), session.limits.copy(), ctx.run_id)
 
-    def _prepare(
-        self, claim: dict[str, Any], run_id: int, rig: dict[str, Any], lease: _LeaseClock
-    ) -> tuple[RigSession, RunSpec] | str:
-        """Download the reference, open the session, pre-flight; a string is the refusal reason."""
+    def _prepare(self, ctx: RunContext) -> str | None:
+        """Download the reference, open the session (ctx.session), pre-flight; the refusal reason or None."""
+        claim = ctx.claim
+        assert claim is not None
         try:
-            data = self.client.download(claim["reference_samples_url"], deadline=lease.deadline)
+            data = self.client.download(claim.reference_samples_url, deadline=ctx.lease.deadline)
             reference = ReferenceSamples.from_npz_bytes(data)
-        except ApiError as exc:
-            return f"pre-flight: reference could not be downloaded: {exc}"
-        except GaveUp as exc:
+        except (ApiError, GaveUp) as exc:
             return f"pre-flight: reference could not be downloaded: {exc}"
         except ValueError as exc:
             return f"pre-flight: {exc}"
-        run_limits = claim.get("limits") or (claim.get("run") or {}).get("limits")
         try:
-            limits = supervisor_limits(rig, run_limits)
+            limits = supervisor_limits(ctx.rig, claim.limits)
         except ValueError as exc:
             return f"pre-flight: invalid limits: {exc}"
-        controller = claim.get("controller") or {}
-        spec = RunSpec(
-            run_id=run_id,
+        ctx.spec = RunSpec(
+            run_id=ctx.run_id,
             reference=reference,
-            rig=rig,
-            controller_kind=str(
-                controller.get("kind", (claim.get("run") or {}).get("controller_kind", "adaptive"))
-            ),
-            gains=dict(controller.get("gains") or {}),
+            rig=ctx.rig,
+            controller_kind=claim.controller.kind,
+            gains=dict(claim.controller.gains),
             limits=limits,
-            plant=claim.get("plant"),
-            imperfections=dict(rig.get("imperfections") or {}),
+            plant=None if claim.plant is None else dict(claim.plant),
+            imperfections=dict(ctx.rig.get("imperfections") or {}),
         )
         try:
-            session = self.backend.open(spec)
+            ctx.session = self.backend.open(ctx.spec)
         except BackendUnavailable as exc:
             return f"pre-flight: rig not available: {exc}"
         except ValueError as exc:
             return f"pre-flight: the rig backend refused the run: {exc}"
         if self._latched is not None:
-            refusal = self._reset_latch(session)
+            refusal = self._reset_latch(ctx.session)
             if refusal:
-                session.close()
                 return refusal
         report = run_preflight(
             reference,
-            preflight_envelope(rig, run_limits, LOOP_RATE_HZ),
-            session.readiness(),
-            session.measure(),
+            preflight_envelope(ctx.rig, claim.limits, LOOP_RATE_HZ),
+            ctx.session.readiness(),
+            ctx.session.measure(),
         )
-        self.on_event("preflight", {"run_id": run_id, "checks": report.as_dict()})
+        self.on_event("preflight", {"run_id": ctx.run_id, "checks": report.as_dict()})
         if not report.ok:
-            session.close()
             return f"pre-flight refused: {report.reason}"
-        return session, spec
+        return None
 
     def _reset_latch(self, session: RigSession) -> str | None:
         """Clear the latched trip of an earlier run if its cause is gone; else the refusal reason."""
@@ -454,12 +359,12 @@ class Worker:
         self._latched = None
         return None
 
-    def _drive(
-        self, session: RigSession, spec: RunSpec, run_id: int, heartbeat: _Heartbeat
-    ) -> dict[str, Any]:
+    def _drive(self, ctx: RunContext) -> dict[str, Any]:
         """Run the loop in chunks until it ends; requests fade-outs on abort/stop/lease loss."""
+        session, heartbeat = ctx.session, ctx.heartbeat
+        assert session is not None
         chunk = max(1, int(round(self.config.chunk_s / session.dt_s)))
-        metrics = _RunningMetrics()
+        metrics = RunningMetrics()
         wall0 = time.monotonic()
         while not session.done:
             self._check_side_tasks()
@@ -481,7 +386,7 @@ class Worker:
             live["simulated_s"] = session.tick * session.dt_s
             eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else None
             heartbeat.progress = {"fraction": fraction, "elapsed_s": elapsed, "eta_s": eta, "metrics": live}
-            self._publish(session, spec, run_id, fraction, elapsed, eta, live)
+            self._publish(ctx, fraction, elapsed, eta, live)
             if ran == 0 and session.tick == before and not session.done:
                 raise RuntimeError("rig session made no progress")  # a backend bug; never spin
             if self.config.real_time:
@@ -491,108 +396,102 @@ class Worker:
         return metrics.as_dict()
 
     def _publish(
-        self,
-        session: RigSession,
-        spec: RunSpec,
-        run_id: int,
-        fraction: float,
-        elapsed: float,
-        eta: float | None,
-        live: dict[str, Any],
+        self, ctx: RunContext, fraction: float, elapsed: float, eta: float | None, live: dict[str, Any]
     ) -> None:
         if self.live_view is None:
             return
-        window = session.window(min(session.tick, 2000))
+        session, spec = ctx.session, ctx.spec
+        assert session is not None and spec is not None
+        geometry = spec.rig.get("geometry") or {}
         self.live_view.publish(
             {
-                "run_id": run_id,
+                "run_id": ctx.run_id,
                 "rig_name": self.config.rig_name,
                 "mid_stroke_m": float(spec.reference.x_m[0].mean()),
-                "stroke_m": float((spec.rig.get("geometry") or {}).get("stroke_m", 0.125)),
-                "wheelbase_m": float((spec.rig.get("geometry") or {}).get("wheelbase_m", 1.145)),
+                "stroke_m": float(geometry.get("stroke_m", 0.125)),
+                "wheelbase_m": float(geometry.get("wheelbase_m", 1.145)),
                 "fraction": fraction,
                 "elapsed_s": elapsed,
                 "eta_s": eta,
                 "metrics": live,
-                "window": window,
+                "window": session.window(min(session.tick, 2000)),
             }
         )
 
-    def _finish(
-        self,
-        run_id: int,
-        token: str,
-        lease: _LeaseClock,
-        heartbeat: _Heartbeat,
-        status: str,
-        reason: str,
-        events: list[dict[str, Any]],
-        recording: RunRecording,
-        metrics: dict[str, Any],
-    ) -> RunOutcome:
-        """Upload the result with retries while the heartbeat keeps the lease alive."""
-        if heartbeat.lease_lost.is_set():
-            return RunOutcome(run_id, "lease_lost", heartbeat.lease_lost_reason, False)
-        meta = {
-            "lease_token": token,
-            "status": status,
-            "reason": reason,
-            "safety_events": events,
-            "live_metrics": _json_safe(metrics),
-        }
-        log.info("run %s %s%s", run_id, status, f": {reason}" if reason else "")
+    # ---- the one outcome path -----------------------------------------------------------------
+    def _settle(self, ctx: RunContext) -> RunOutcome:
+        """Write how the run ended: release it, upload its result, or nothing when the lease is gone."""
+        end = ctx.ended or RunEnd("failed", "worker error: the run ended without an outcome")
+        if end.status == RELEASED:
+            ctx.heartbeat.stop()  # a heartbeat after the release would only meet a 409
+            released = self._release(ctx, end.reason)
+            if released is not None:
+                return released
+            end = RunEnd(
+                "aborted", f"worker stopped before the run started ({end.reason}); the rig never moved"
+            )
+        if ctx.heartbeat.lease_lost.is_set():
+            return RunOutcome(ctx.run_id, LEASE_LOST, ctx.heartbeat.lease_lost_reason, False)
+        if end.status == LEASE_LOST:
+            return RunOutcome(ctx.run_id, LEASE_LOST, end.reason, False)
+        return self._upload(ctx, end)
+
+    def _release(self, ctx: RunContext, why: str) -> RunOutcome | None:
+        """Stopping before the run started: hand it back to the queue (no retry is counted). None: a
+        server without the release call refused it; the run is then ended `aborted`, as before it had one."""
+        run_id = ctx.run_id
+        if ctx.heartbeat.lease_lost.is_set():
+            return RunOutcome(run_id, LEASE_LOST, ctx.heartbeat.lease_lost_reason, False)
         try:
-            self.client.upload_result(run_id, meta, recording.to_npz_bytes(), deadline=lease.deadline)
+            self.client.release(run_id, ctx.token, deadline=ctx.lease.deadline)
         except LeaseLostError as exc:
-            log.warning("run %s: upload rejected, lease lost: %s", run_id, exc.detail)
-            return RunOutcome(run_id, "lease_lost", f"upload rejected: {exc.detail}", False)
-        except GaveUp as exc:
-            log.warning("run %s: upload gave up: %s", run_id, exc)
-            return RunOutcome(run_id, "lease_lost", str(exc), False)
+            log.warning("run %s: release refused, lease lost: %s", run_id, exc.detail)
+            return RunOutcome(run_id, LEASE_LOST, f"release refused: {exc.detail}", False)
+        except GaveUp as exc:  # the lease runs out and the server interrupts (and retries) the run
+            log.warning("run %s: release gave up: %s", run_id, exc)
+            return RunOutcome(run_id, LEASE_LOST, str(exc), False)
         except ApiError as exc:
-            if status == "completed" and exc.status == 422:
-                # the recording contradicts `completed` (no ticks, non-finite feedback): keep it, as failed
-                log.error("run %s: server refused the result as completed: %s", run_id, exc.detail)
-                why = f"the server refused the result as completed: {exc.detail}"
-                return self._finish(
-                    run_id, token, lease, heartbeat, "failed", why, events, recording, metrics
+            log.warning("run %s: release refused (%s); ending it aborted instead", run_id, exc)
+            return None
+        log.info("run %s released back to the queue before it started (%s)", run_id, why)
+        self.on_event("released", {"run_id": run_id})
+        return RunOutcome(run_id, RELEASED, f"released to the queue before it started ({why})", False)
+
+    def _upload(self, ctx: RunContext, end: RunEnd) -> RunOutcome:
+        """Upload the result with retries while the heartbeat keeps the lease alive."""
+        run_id = ctx.run_id
+        while True:
+            if ctx.heartbeat.lease_lost.is_set():
+                return RunOutcome(run_id, LEASE_LOST, ctx.heartbeat.lease_lost_reason, False)
+            meta = {
+                "lease_token": ctx.token,
+                "status": end.status,
+                "reason": end.reason,
+                "safety_events": end.events,
+                "live_metrics": json_safe(end.metrics),
+            }
+            log.info("run %s %s%s", run_id, end.status, f": {end.reason}" if end.reason else "")
+            try:
+                self.client.upload_result(
+                    run_id, meta, end.recording.to_npz_bytes(), deadline=ctx.lease.deadline
                 )
-            log.error("run %s: upload refused: %s", run_id, exc)
-            return RunOutcome(run_id, status, f"upload refused: {exc}", False)
-        self.on_event("uploaded", {"run_id": run_id, "status": status, "reason": reason})
-        return RunOutcome(run_id, status, reason, True)
-
-
-def _verdict(session: RigSession, stop_reason: str = "") -> tuple[str, str]:
-    """(status, reason) from how the loop ended."""
-    record = trip_record(session.state, session.limits)
-    if record is None:
-        if session.tick >= session.n_ticks:
-            return "completed", ""
-        why = session.end_reason() or "without a supervisor trip"
-        return "failed", f"loop ended early at tick {session.tick} of {session.n_ticks}: {why}"
-    code = record["code"]
-    if code == rt.TRIP_OPERATOR_ABORT:
-        return "aborted", f"operator abort: faded out to hold at t = {record['t_s']:.3f} s"
-    if code == rt.TRIP_STOP_SIGNAL:
-        why = "SIGTERM" if stop_reason in ("", "signal SIGTERM") else stop_reason
-        return "aborted", f"worker stopped ({why}): faded out to hold at t = {record['t_s']:.3f} s"
-    return "failed", f"safety trip: {record['message']}"
-
-
-def _empty_recording() -> RunRecording:
-    z = np.zeros((0, 2))
-    return RunRecording(
-        t_s=np.zeros(0), ref_x_m=z, ref_v_m_s=z, ref_a_m_s2=z, x_m=z, p_a_pa=z, p_b_pa=z, u_v=z
-    )
-
-
-def _json_safe(value: Any) -> Any:
-    """NaN/inf -> None so the meta is valid JSON."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+            except LeaseLostError as exc:
+                log.warning("run %s: upload rejected, lease lost: %s", run_id, exc.detail)
+                return RunOutcome(run_id, LEASE_LOST, f"upload rejected: {exc.detail}", False)
+            except GaveUp as exc:
+                log.warning("run %s: upload gave up: %s", run_id, exc)
+                return RunOutcome(run_id, LEASE_LOST, str(exc), False)
+            except ApiError as exc:
+                if end.status == "completed" and exc.status == 422:
+                    # the recording contradicts `completed` (no ticks, non-finite feedback): keep it, as failed
+                    log.error("run %s: server refused the result as completed: %s", run_id, exc.detail)
+                    end = replace(
+                        end,
+                        status="failed",
+                        reason=f"the server refused the result as completed: {exc.detail}",
+                    )
+                    continue
+                log.error("run %s: upload refused: %s", run_id, exc)
+                return RunOutcome(run_id, end.status, f"upload refused: {exc}", False)
+            self.on_event("uploaded", {"run_id": run_id, "status": end.status, "reason": end.reason})
+            return RunOutcome(run_id, end.status, end.reason, True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+import anyio
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -35,6 +36,16 @@ class BodyTooLarge(HTTPException):
         super().__init__(
             status_code=413,
             detail=f"request body{size} exceeds the limit of {limit_bytes} bytes (ROADLAB_{setting.upper()})",
+        )
+
+
+class BodyTimeout(HTTPException):
+    """408: the client paused longer than `body_idle_timeout_s` while sending the body."""
+
+    def __init__(self, timeout_s: float) -> None:
+        super().__init__(
+            status_code=408,
+            detail=f"request body not received: no data for {timeout_s:g} s (ROADLAB_BODY_IDLE_TIMEOUT_S)",
         )
 
 
@@ -80,7 +91,11 @@ class BodySizeLimit:
                 declared = _declared_length(scope)
                 if declared is not None and declared > cap[0]:
                     raise BodyTooLarge(*cap, declared_bytes=declared)  # refused before reading a byte
-            message = await receive()
+            try:  # a client that stops sending mid-body does not hold the request open forever
+                with anyio.fail_after(get_settings().body_idle_timeout_s):
+                    message = await receive()
+            except TimeoutError:
+                raise BodyTimeout(get_settings().body_idle_timeout_s) from None
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > cap[0]:

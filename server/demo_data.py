@@ -1,10 +1,10 @@
 """Demo recordings for an empty database: synthetic motorcycle rides over three road surfaces.
 
-Each ride is front and rear vertical frame acceleration [m/s^2] of a Honda Monkey class
-motorcycle (RIG-DEFAULTS.md quarter-car parameters) driven over an ISO 8608 random road at
-constant speed, sampled at 256 Hz for 40 s. The road is periodic over the ride length, so
-the quarter-car response is computed exactly (steady state) in the frequency domain; the
-rear wheel sees the same road wheelbase / speed later (an exact fractional delay there too).
+Each ride is front and rear vertical frame acceleration [m/s^2] of a Honda Monkey class motorcycle
+(quarter-car parameters of ../shared/paper/RIG-DEFAULTS.md, outside the repository) driven over an
+ISO 8608 random road at constant speed, sampled at 256 Hz for 40 s. The road is periodic over the
+ride length, so the quarter-car response is computed exactly (steady state) in the frequency domain;
+the rear wheel sees the same road wheelbase / speed later (an exact fractional delay there too).
 Paving stones add two speed bumps. Sensor noise 0.02 m/s^2 rms. Nothing is read from disk:
 the rides are written as CSV in memory and stored through the normal upload path
 (reader, quality checks, service), so they look exactly like uploaded files.
@@ -12,6 +12,7 @@ the rides are written as CSV in memory and stored through the normal upload path
 
 from __future__ import annotations
 
+import hashlib
 import io
 import logging
 from dataclasses import dataclass
@@ -19,7 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 from sqlalchemy import func, select
 
+from roadlab_core.signal.road_profile import iso8608_profile
 from server.config import get_settings
+from server.db import new_session
+from server.recordings.models import Recording
+from server.recordings.readers import read_recording
+from server.recordings.schemas import RecordingCreate
+from server.recordings.service import create_recording
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +56,7 @@ class QuarterCar:
         return s**2 * susp * tyre / den
 
 
-# RIG-DEFAULTS.md: 84 kg sprung split 47/53, unsprung 8/12 kg, wheel rate 6/15 kN/m, damping 600/1000,
+# RIG-DEFAULTS (../shared/paper/): 84 kg sprung split 47/53, unsprung 8/12 kg, wheel rate 6/15 kN/m, damping 600/1000,
 # tyres 110/130 kN/m with 100 N s/m.
 FRONT = QuarterCar(0.47 * 84.0, 8.0, 6e3, 600.0, 110e3, 100.0)
 REAR = QuarterCar(0.53 * 84.0, 12.0, 15e3, 1000.0, 130e3, 100.0)
@@ -103,8 +110,6 @@ RIDES = (
 
 def _road(ride: DemoRide, n: int) -> np.ndarray:
     """Road elevation [m] under the front wheel at each sample, periodic over the ride."""
-    from server.signal.road_profile import iso8608_profile
-
     dx = ride.speed_m_s / SAMPLE_RATE_HZ
     _, z = iso8608_profile(ride.iso_class, n * dx, dx, seed=ride.seed)
     z = z[:n]
@@ -143,14 +148,6 @@ def seed_demo_data(*, force: bool = False) -> int:
 
     Returns the number of recordings inserted (0 when switched off or not empty).
     """
-    import hashlib
-
-    from server.db import new_session
-    from server.recordings.models import Recording
-    from server.recordings.readers import read_recording
-    from server.recordings.schemas import RecordingCreate
-    from server.recordings.service import create_recording
-
     if not (force or get_settings().demo_data):
         return 0
     with new_session() as session:

@@ -12,6 +12,7 @@ import logging
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from server.auth.principal import system_principal
 from server.campaigns.schemas import CampaignCreate
 from server.campaigns.service import create_campaign
 from server.db import new_session
@@ -24,15 +25,20 @@ from server.references.service import create_from_fits
 from server.rigs.models import Rig
 from server.rigs.schemas import RigCreate
 from server.rigs.service import create_rig
+from server.runs.schemas import RunCreate
+from server.runs.service import create_run
 
 log = logging.getLogger(__name__)
 
-DEMO_RIG = "sim-1"  # the rig `roadlab demo`'s worker serves
+DEMO_RIG = "sim-1"  # the rig `roadlab demo`'s fast worker serves (the campaign)
+LIVE_RIG = "sim-live"  # served by the real-time demo worker with the live view (one paced run)
 FIT_WINDOW_S = (
     2.0,
     22.0,
 )  # 20 s of each ride: segmented, K = 72 per segment (one K = 72 fit cannot hold 20 s)
 TARGET_PEAK_M = 0.020  # 20 mm peak, scaled down further to the valve's velocity limit if needed
+
+DEMO_ACTOR = system_principal("roadlab demo")  # who the audit trail names for the seed data
 
 
 def _reference_for(session: Session, recording: Recording) -> int:
@@ -68,12 +74,10 @@ def _reference_for(session: Session, recording: Recording) -> int:
     return ref.id
 
 
-def _demo_rig(session: Session) -> Rig:
-    rig = session.scalars(select(Rig).where(Rig.name == DEMO_RIG)).first()
+def _demo_rig(session: Session, name: str = DEMO_RIG, description: str = "demo simulated rig") -> Rig:
+    rig = session.scalars(select(Rig).where(Rig.name == name)).first()
     if rig is None:
-        body = RigCreate.model_validate(
-            {"name": DEMO_RIG, "kind": "sim", "description": "demo simulated rig"}
-        )
+        body = RigCreate.model_validate({"name": name, "kind": "sim", "description": description})
         rig = create_rig(session, body)
     return rig
 
@@ -90,16 +94,33 @@ def seed_demo_pipeline() -> bool:
         rig = _demo_rig(session)
         create_campaign(
             session,
-            CampaignCreate.model_validate(
+            actor=DEMO_ACTOR,
+            body=CampaignCreate.model_validate(
                 {
                     "name": "Demo durability campaign",
                     "rig_id": rig.id,
                     "blocks": [
-                        {"reference_id": references[0], "repetitions": 3, "controller": {"kind": "adaptive"}},
-                        {"reference_id": references[-1], "repetitions": 2, "controller": {"kind": "pid"}},
+                        {
+                            "reference_id": references[0],
+                            "repetitions": 3,
+                            "controller": {"kind": "pid"},
+                        },
+                        {
+                            "reference_id": references[-1],
+                            "repetitions": 2,
+                            "controller": {"kind": "adaptive"},
+                        },
                     ],
                 }
             ),
+        )
+        live = _demo_rig(session, LIVE_RIG, "demo simulated rig paced to real time, with the live view")
+        create_run(
+            session,
+            RunCreate.model_validate(
+                {"reference_id": references[0], "rig_id": live.id, "controller": {"kind": "pid"}}
+            ),
+            DEMO_ACTOR,
         )
         session.commit()
     log.info("demo pipeline: %d references and a campaign on %s", len(references), DEMO_RIG)

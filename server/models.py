@@ -1,10 +1,27 @@
-"""Imports every domain's ORM models so Base.metadata is complete (Alembic, tests)."""
+"""Imports every domain's ORM models so Base.metadata is complete (the app, Alembic, tests)."""
 
-import importlib
+from server.audit import models as audit
+from server.auth import models as auth
+from server.campaigns import models as campaigns
+from server.fatigue import models as fatigue
+from server.fits import models as fits
+from server.jobs import models as jobs
+from server.recordings import models as recordings
+from server.references import models as references
+from server.rigs import models as rigs
+from server.runs import models as runs
+from server.workers import models as workers
 
-for _domain in ("recordings", "fits", "references", "rigs", "runs", "campaigns", "workers"):
-    try:
-        importlib.import_module(f"server.{_domain}.models")
-    except ModuleNotFoundError as _exc:
-        if _exc.name not in (f"server.{_domain}", f"server.{_domain}.models"):
-            raise
+__all__ = [
+    "audit",
+    "auth",
+    "campaigns",
+    "fatigue",
+    "fits",
+    "jobs",
+    "recordings",
+    "references",
+    "rigs",
+    "runs",
+    "workers",
+]

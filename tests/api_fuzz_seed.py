@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from tests.server.fits.recording_helpers import create_fit, upload_recording
+from tests.server.fits.recording_helpers import create_fit, created, upload_recording
 from tests.server.runs.lab import Lab
 
 
@@ -30,6 +30,7 @@ class Seeds:
     lease_token: str
     queued_run_id: int
     campaign_id: int
+    rig_name: str  # the worker protocol's calls carry a worker token bound to it
 
     def ids_for(self, parameter: str) -> tuple[Any, ...]:
         """Existing values for a path parameter (empty when the name is not one we seed)."""
@@ -54,15 +55,17 @@ def seed(client: Any, index: int) -> Seeds:
     names = tuple(str(c["name"]) for c in channels.json()) if isinstance(channels.json(), list) else ()
     fit = create_fit(client, recording_id)
     r = client.post("/api/references", json={"front_fit_id": fit["id"], "delay_s": 0.1, "scale_to_fit": True})
-    assert r.status_code == 201, r.text
-    reference_id = int(r.json()["id"])
+    reference_id = int(created(client, r)["id"])
 
+    rig_name = f"fuzz-sim-{index}"
     r = client.post(
         "/api/workers/register",
-        json={"rig_name": f"fuzz-sim-{index}", "rig_kind": "sim", "hostname": "fuzz", "pid": 1},
+        json={"rig_name": rig_name, "rig_kind": "sim", "hostname": "fuzz", "pid": 1},
+        headers=lab.worker_headers(rig_name),
     )
     assert r.status_code == 201, r.text
     worker_id, rig_id = int(r.json()["worker_id"]), int(r.json()["rig_id"])
+    lab.adopt_worker(worker_id, rig_name)
 
     completed = lab.run(rig_id, reference_id, priority=3)
     claim = lab.execute_next(worker_id)
@@ -94,4 +97,5 @@ def seed(client: Any, index: int) -> Seeds:
         lease_token=str(lease["lease_token"]),
         queued_run_id=int(queued["id"]),
         campaign_id=int(r.json()["id"]),
+        rig_name=rig_name,
     )

@@ -1,12 +1,14 @@
-"""Shared fixtures: a migrated database per test module (SQLite file, or PostgreSQL), an API client."""
+"""Shared fixtures: a database per test (SQLite file or PostgreSQL; empty, or at head copied from a
+session template), an API client signed in with a role."""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -48,6 +50,14 @@ def postgres_available() -> str | None:
         return f"PostgreSQL at {POSTGRES_ADMIN_URL} not reachable: {exc.__class__.__name__}: {exc}"
 
 
+def _require_postgres(reason: str | None) -> None:
+    """Fail in CI, skip elsewhere, when PostgreSQL does not answer (`reason`)."""
+    if reason and os.environ.get("ROADLAB_REQUIRE_POSTGRES") == "1":
+        pytest.fail(f"{reason} (CI requires PostgreSQL: ROADLAB_REQUIRE_POSTGRES=1)")
+    if reason:
+        pytest.skip(reason)  # only outside CI: .ci/run sets ROADLAB_REQUIRE_POSTGRES=1
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     assert SHARED_DATA.is_dir(), f"test data expected at {SHARED_DATA}"
@@ -60,6 +70,7 @@ def _configure(monkeypatch: pytest.MonkeyPatch, url: str, data_dir: Path) -> Non
     monkeypatch.setenv("ROADLAB_DATABASE_URL", url)
     monkeypatch.setenv("ROADLAB_DATA_DIR", str(data_dir))
     monkeypatch.setenv("ROADLAB_DEMO_DATA", "false")
+    monkeypatch.setenv("ROADLAB_ALLOWED_HOSTS", "testserver")  # TestClient's Host
     get_settings.cache_clear()
 
 
@@ -76,11 +87,7 @@ def sqlite_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]
 @pytest.fixture
 def postgres_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
     """A fresh, empty schema on the CI PostgreSQL server, dropped afterwards."""
-    reason = postgres_available()
-    if reason and os.environ.get("ROADLAB_REQUIRE_POSTGRES") == "1":
-        pytest.fail(f"{reason} (CI requires PostgreSQL: ROADLAB_REQUIRE_POSTGRES=1)")
-    if reason:
-        pytest.skip(reason)  # only outside CI: .ci/run sets ROADLAB_REQUIRE_POSTGRES=1
+    _require_postgres(postgres_available())
     import psycopg
 
     schema = f"t_{uuid.uuid4().hex[:12]}"
@@ -92,9 +99,8 @@ def postgres_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[st
     _configure(monkeypatch, url, tmp_path)
     yield url
     from server.config import get_settings
-    from server.db import engine_for
 
-    engine_for(get_settings().resolved_database_url).dispose()
+    _dispose_engine(get_settings().resolved_database_url)
     get_settings.cache_clear()
     with psycopg.connect(base, autocommit=True) as conn:
         conn.execute(f'DROP SCHEMA "{schema}" CASCADE')
@@ -102,18 +108,125 @@ def postgres_url(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[st
 
 @pytest.fixture(params=["sqlite", "postgres"])
 def database_url(request: pytest.FixtureRequest) -> str:
-    """Parametrised over both backends: API suites use this to run on SQLite and PostgreSQL."""
+    """Parametrised over both backends, EMPTY (for the migration tests and tests that migrate)."""
     return request.getfixturevalue(f"{request.param}_url")
 
 
-@pytest.fixture
-def client(database_url: str) -> Iterator[object]:
-    """A TestClient on a freshly migrated database (alembic upgrade head, never create_all)."""
-    from fastapi.testclient import TestClient
+# A migrated database per test costs an alembic upgrade head per test (0.6 s on SQLite, 2 s on
+# PostgreSQL on a loaded 2-core machine, 400+ API tests). Each session migrates ONE template per
+# backend (alembic, never create_all) and every test gets a fresh copy of it: a file copy on
+# SQLite, CREATE DATABASE ... TEMPLATE on PostgreSQL (tens of ms).
 
-    from server.main import create_app
+
+def _dispose_engine(url: str) -> None:
+    from server.db import engine_for
+
+    engine_for(url).dispose()
+
+
+@pytest.fixture(scope="session")
+def _sqlite_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from server.migrate import upgrade
 
-    upgrade(database_url)
-    with TestClient(create_app()) as c:
+    path = tmp_path_factory.mktemp("template") / "roadlab-template.sqlite3"
+    upgrade(f"sqlite:///{path}")
+    _dispose_engine(f"sqlite:///{path}")
+    assert not path.with_name(path.name + "-wal").exists()  # all of it is in the one file copied
+    return path
+
+
+@pytest.fixture(scope="session")
+def _postgres_template() -> Iterator[str]:
+    """Name of a migrated template database on the CI PostgreSQL server (dropped at the end)."""
+    reason = postgres_available()
+    if reason:
+        yield ""  # postgres_url fails or skips with the reason
+        return
+    import psycopg
+
+    name = f"roadlab_tpl_{uuid.uuid4().hex[:12]}"
+    base = POSTGRES_ADMIN_URL.replace("+psycopg", "")
+    with psycopg.connect(base, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    url = POSTGRES_ADMIN_URL.rsplit("/", 1)[0] + f"/{name}"
+    from server.migrate import upgrade
+
+    upgrade(url)
+    _dispose_engine(url)
+    yield name
+    with psycopg.connect(base, autocommit=True) as conn:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture
+def migrated_sqlite_url(sqlite_url: str, _sqlite_template: Path) -> str:
+    import shutil
+
+    shutil.copyfile(_sqlite_template, sqlite_url.removeprefix("sqlite:///"))
+    return sqlite_url
+
+
+@pytest.fixture
+def migrated_postgres_url(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, _postgres_template: str
+) -> Iterator[str]:
+    """A fresh database at head, copied from the session's template."""
+    if not _postgres_template:
+        _require_postgres(postgres_available())
+    import psycopg
+
+    name = f"t_{uuid.uuid4().hex[:12]}"
+    base = POSTGRES_ADMIN_URL.replace("+psycopg", "")
+    with psycopg.connect(base, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}" TEMPLATE "{_postgres_template}"')
+    url = POSTGRES_ADMIN_URL.rsplit("/", 1)[0] + f"/{name}"
+    _configure(monkeypatch, url, tmp_path)
+    yield url
+    from server.config import get_settings
+
+    _dispose_engine(get_settings().resolved_database_url)
+    get_settings.cache_clear()
+    with psycopg.connect(base, autocommit=True) as conn:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture(params=["sqlite", "postgres"])
+def migrated_database_url(request: pytest.FixtureRequest) -> str:
+    """Parametrised over both backends, at head: API suites run on SQLite and PostgreSQL."""
+    return request.getfixturevalue(f"migrated_{request.param}_url")
+
+
+@pytest.fixture
+def client(migrated_database_url: str) -> Iterator[Any]:
+    """A TestClient on a fresh database at head (a copy of the session's migrated template),
+    signed in as an admin (a bearer token of the user "admin"). Other roles: `as_role`,
+    `anon_client`; the worker protocol: `worker_headers`."""
+    from server.main import create_app
+    from tests.auth_support import signed_in_client
+
+    with signed_in_client(create_app(), "admin") as c:
         yield c
+
+
+@pytest.fixture
+def as_role(client: Any) -> Callable[[str], Any]:
+    """as_role("viewer"|"engineer"|"operator"|"admin") -> a TestClient on the same app as that role."""
+    from tests.auth_support import signed_in_client
+
+    return lambda role: signed_in_client(client.app, role)
+
+
+@pytest.fixture
+def anon_client(client: Any) -> Any:
+    """A TestClient on the same app with no credentials."""
+    from fastapi.testclient import TestClient
+
+    return TestClient(client.app)
+
+
+@pytest.fixture
+def worker_headers(client: Any) -> Callable[[str], dict[str, str]]:
+    """worker_headers(rig_name) -> Authorization headers of a worker token bound to that rig."""
+    from tests.auth_support import worker_headers as headers
+
+    return headers

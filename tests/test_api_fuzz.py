@@ -31,8 +31,10 @@ from hypothesis import HealthCheck, Phase, settings
 from schemathesis.checks import not_a_server_error
 from schemathesis.generation import GenerationMode
 
+from roadlab_core.errors import RoadLabError
 from server.main import create_app
 from tests.api_fuzz_seed import Seeds, seed
+from tests.auth_support import bearer, mint_token, worker_headers, worker_headers_for_run
 
 # Generated requests per operation (plus schemathesis' coverage cases); ROADLAB_FUZZ_EXAMPLES=500 for a deep run.
 MAX_EXAMPLES = int(os.environ.get("ROADLAB_FUZZ_EXAMPLES", "25"))
@@ -47,6 +49,9 @@ def _without_lifespan(app: Any) -> Callable[..., Any]:
         if scope["type"] == "lifespan":
             # Refusing before reading a message is how an ASGI app says "no lifespan support".
             raise RuntimeError("lifespan is run by the fuzz module's TestClient")
+        if scope["type"] == "http":  # schemathesis' client says Host: testserver; serve it as loopback
+            headers = [(k, v) for k, v in scope["headers"] if k != b"host"]
+            scope = {**scope, "headers": [(b"host", b"localhost"), *headers]}
         await app(scope, receive, send)
 
     return asgi
@@ -163,9 +168,17 @@ def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient
         mp.setenv("ROADLAB_DATABASE_URL", url)
         mp.setenv("ROADLAB_DATA_DIR", str(data_dir))
         mp.setenv("ROADLAB_DEMO_DATA", "false")
+        # a job still computing after 5 s answers 202 (a 4xx-free, 5xx-free answer) instead of
+        # running into the fuzz client's 10 s read timeout on a loaded machine
+        mp.setenv("ROADLAB_JOB_INLINE_WAIT_S", "5")
+        mp.setenv("ROADLAB_ALLOWED_HOSTS", "testserver,localhost")
+        # fuzzed fits with k = 1500 would hold the job slots for minutes (the seeds' own fit waits
+        # behind them): the time limit ends them, which is a limit worth fuzzing too
+        mp.setenv("ROADLAB_JOB_TIMEOUT_S", "20")
+        mp.setenv("ROADLAB_JOB_WORKERS", "2")
         get_settings.cache_clear()
         upgrade(url)
-        with TestClient(APP) as client:
+        with TestClient(APP, headers=bearer(mint_token("admin"))) as client:
             yield client
         engine_for(get_settings().resolved_database_url).dispose()
     get_settings.cache_clear()
@@ -250,6 +263,8 @@ def _mutates(label: str) -> bool:
 def seeds(fuzz_client: TestClient, request: pytest.FixtureRequest) -> Iterator[Seeds]:
     """Live objects for the operation under test: shared by read-only operations, fresh for mutating ones."""
     label = getattr(request.node, "operation_label", "") or ""
+    # the seeding admin's token may have been revoked (or its user disabled) by a fuzzed request
+    fuzz_client.headers["Authorization"] = bearer(mint_token("admin", user=_fuzz_admin()))["Authorization"]
     if _mutates(label) or "shared" not in _CURRENT:
         made = seed(fuzz_client, next(_SEED_INDEX))
         if not _mutates(label):
@@ -277,7 +292,44 @@ def seeds(fuzz_client: TestClient, request: pytest.FixtureRequest) -> Iterator[S
     ],
 )
 def test_no_operation_answers_5xx(case: Any, seeds: Seeds) -> None:
-    case.call_and_validate(checks=[not_a_server_error])
+    """Authenticated: as an admin, and the worker protocol with a worker token of the seeded rig (an
+    anonymous fuzzer would only ever meet the 401 in front of the code it is meant to reach)."""
+    admin = _fuzz_admin()
+    worker = _is_worker_route(case.path)
+    token = (
+        mint_token("worker", rig=seeds.rig_name, user=admin) if worker else mint_token("admin", user=admin)
+    )
+    response = case.call_and_validate(checks=[not_a_server_error], headers=bearer(token))
+    if case.path != "/api/auth/login":  # a fuzzed sign-in is refused as it should be
+        assert response.status_code != 401, f"the fuzzer's token was refused: {response.text[:200]}"
+
+
+_ADMINS = itertools.count(1)
+_ADMIN: dict[str, str] = {}
+
+
+def _fuzz_admin() -> str:
+    """The fuzzer's admin user: a fresh one whenever a fuzzed request revoked its token or disabled
+    or demoted it (PATCH /api/users/{id}, POST /api/tokens/{id}/revoke are fuzzed too)."""
+    from fastapi.testclient import TestClient
+
+    name = _ADMIN.get("name", "admin")
+    try:
+        headers = bearer(mint_token("admin", user=name))
+    except RoadLabError:  # demoted or disabled: no admin token for it any more
+        headers = {}
+    me = TestClient(APP, base_url="http://localhost").get("/api/auth/me", headers=headers)
+    if me.status_code != 200 or me.json()["role"] != "admin":
+        from server.auth import service
+        from server.auth.schemas import UserCreate
+        from server.db import new_session
+
+        name = f"fuzz-admin-{next(_ADMINS)}"
+        with new_session() as session:
+            service.create_user(session, UserCreate(name=name, role="admin"), by="fuzz")
+            session.commit()
+        _ADMIN["name"] = name
+    return name
 
 
 # --- Hand-written hostile requests (both backends via the `client` fixture) -------------------------
@@ -322,6 +374,14 @@ class _AnyId(dict[str, str]):
         return self.value
 
 
+WORKER_SUFFIXES = ("/start", "/release", "/heartbeat", "/result", "/claim")
+
+
+def _is_worker_route(path: str) -> bool:
+    """The worker protocol's routes (paths or templates): only a worker token may call them."""
+    return path.startswith("/api/workers/") or path.endswith(WORKER_SUFFIXES)
+
+
 class _Probe:
     """Sends hostile requests and collects every answer that is not what it should be (all reported at once).
 
@@ -332,7 +392,19 @@ class _Probe:
         self.client = client
         self.problems: list[str] = []
 
+    def _worker_headers(self, path: str, body: Any) -> dict[str, str]:
+        """A worker token of the rig the call is about (a run's rig, or the rig it registers)."""
+        run = re.match(r"/api/runs/([0-9]+)/", path)
+        if run and len(run.group(1)) < 12 and self.client.get(f"/api/runs/{run.group(1)}").status_code == 200:
+            return worker_headers_for_run(self.client, int(run.group(1)))
+        name = body.get("rig_name") if isinstance(body, dict) else None
+        if isinstance(name, str) and name.strip() and "\x00" not in name:
+            return worker_headers(name.strip()[:200])
+        return worker_headers("fuzz-any")
+
     def send(self, what: str, method: str, path: str, **kwargs: Any) -> tuple[int, Any]:
+        if "headers" not in kwargs and _is_worker_route(path.split("?")[0]):
+            kwargs["headers"] = self._worker_headers(path, kwargs.get("json"))
         try:
             r = self.client.request(method, path, **kwargs)
         except Exception as exc:  # an unhandled exception in the app: the 5xx we hunt
@@ -603,7 +675,9 @@ def test_non_ascii_lease_token_is_409(client: TestClient) -> None:
     # the real token still works afterwards: nothing above consumed the lease
     assert (
         client.post(
-            f"/api/runs/{seeds.leased_run_id}/heartbeat", json={"lease_token": seeds.lease_token}
+            f"/api/runs/{seeds.leased_run_id}/heartbeat",
+            json={"lease_token": seeds.lease_token},
+            headers=worker_headers(seeds.rig_name),
         ).status_code
         == 200
     )
@@ -642,6 +716,26 @@ def test_nul_bytes_in_text_are_not_5xx(client: TestClient) -> None:
     for path, params in reads:
         probe.send(f"GET {path} {params}", "GET", path, params=params)
     probe.check()
+
+
+def test_issue_15_five_hundreds_are_4xx(client: TestClient) -> None:
+    """Found by probing (issue 15): a segmented fit with a 1e-9 s window tried to allocate 331 GiB; a
+    campaign start_at at datetime's ends overflowed. All three are refused with 422 naming the field."""
+    seeds = seed(client, 0)
+    block = [{"reference_id": seeds.reference_id, "repetitions": 1}]
+    r = client.post(
+        f"/api/recordings/{seeds.recording_id}/fits",
+        json={"channel": seeds.channel_names[0], "segmented": True, "window_s": 1e-9, "overlap_s": 1e-10},
+    )
+    assert r.status_code == 422, r.text
+    assert "window" in r.text
+    for start_at in ("9999-12-31T23:59:59Z", "0001-01-01T00:00:00+14:00"):
+        body = {"name": "overflow", "rig_id": seeds.rig_id, "blocks": block, "start_at": start_at}
+        r = client.post("/api/campaigns", json=body)
+        assert r.status_code == 422, (start_at, r.text)
+        assert "start_at" in r.text
+    # the connection still serves requests afterwards
+    assert client.get("/api/health").status_code == 200
 
 
 def _npz(arrays: dict[str, Any]) -> bytes:

@@ -16,8 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rig_worker.safety import runtime as rt
-from rig_worker.safety.preflight import Readiness, ReferenceSamples
-from server.signal.run_recording import RunRecording
+from rig_worker.safety.preflight import Readiness
+from roadlab_core.wire.reference_samples import ReferenceSamples
+from roadlab_core.wire.run_recording import RunRecording
 
 
 class BackendUnavailable(Exception):
@@ -98,6 +99,10 @@ class RigSession(abc.ABC):
     @abc.abstractmethod
     def window(self, n_last: int) -> dict[str, NDArray[np.float64]]:
         """The last n_last ticks: t_s (n,), ref_x_m, x_m, u_v, p_a_pa, p_b_pa (n, 2), cheap (no copy of all)."""
+
+    def diagnostics(self) -> dict[str, Any]:
+        """What the backend measured about the run itself (loop timing, link counters) for the report."""
+        return {}
 
     def end_reason(self) -> str | None:
         """Why the loop ended early without a supervisor trip (e.g. the simulation went unstable)."""

@@ -1,4 +1,4 @@
-"""The simulated-rig backend: H4's `SimulatedRigSession` behind the `RigBackend` interface, plus sensor faults.
+"""The simulated-rig backend: `rig_worker.sim.SimulatedRigSession` behind the `RigBackend` interface, plus sensor faults.
 
 Each run gets its own copy of the plant, built from the rig record: `plant` holds true
 parameters (fields of `rig_worker.plant.params.PlantParams`), `imperfections` holds the
@@ -24,8 +24,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rig_worker.backends.base import RigBackend, RigSession, RunSpec
+from rig_worker.controllers.presets import preset
+from rig_worker.controllers.spec import ControllerSpec
+from rig_worker.plant.model import Y_PA, Y_PB, Y_X
+from rig_worker.plant.params import PlantParams
 from rig_worker.safety.preflight import Readiness
-from server.signal.run_recording import RunRecording
+from rig_worker.sim.session import SimulatedRigSession
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.wire.reference_samples import ReferenceSamples
+from roadlab_core.wire.run_recording import RunRecording
 
 FAULTS = ("position_nan", "pressure_nan", "position_out_of_range", "pressure_out_of_range", "position_stuck")
 _IMPERFECTION_KEYS = (
@@ -61,10 +68,8 @@ class SensorFault:
         return cls(str(kind), actuator, t_s)
 
 
-def plant_from_options(plant: dict[str, Any] | None, imperfections: dict[str, Any] | None) -> Any:
+def plant_from_options(plant: dict[str, Any] | None, imperfections: dict[str, Any] | None) -> PlantParams:
     """PlantParams from the rig's `plant` (fields) and `imperfections` (factors); ValueError on unknown keys."""
-    from rig_worker.plant.params import PlantParams
-
     known = {f.name for f in dataclasses.fields(PlantParams)}
     values = dict(plant or {})
     imp = dict(imperfections or {})
@@ -82,11 +87,9 @@ def plant_from_options(plant: dict[str, Any] | None, imperfections: dict[str, An
     return PlantParams(**values)
 
 
-def controller_from_claim(kind: str, gains: dict[str, Any]) -> Any:
-    """ControllerSpec for the server's controller choice (adaptive | backstepping | pid): H4's preset
+def controller_from_claim(kind: str, gains: dict[str, Any]) -> ControllerSpec:
+    """ControllerSpec for the server's controller choice (adaptive | backstepping | pid | pid-dp): the preset
     of that name with the run's gains replacing the preset's; ValueError on unknown kinds or gains."""
-    from rig_worker.controllers.presets import preset
-
     spec = preset(kind)
     if not gains:
         return spec
@@ -131,13 +134,11 @@ class _FaultyNoise:
         elif f.kind == "pressure_out_of_range":
             noise[rows, 2 + 2 * i] = 500e5 / max(plant.pressure_noise_pa, 1e-12)  # 500 bar off
         elif f.kind == "position_stuck":
-            from rig_worker.plant.model import Y_X
-
             if self.stuck_x is None:
                 last = s.sim.recording(max(k0 - 1, 0)).x_m
                 self.stuck_x = float(last[-1, i]) if last.shape[0] else float(s.sim.state_vector[6 * i + Y_X])
-            x_true = float(s.sim.state_vector[6 * i + Y_X])  # the state the sensors sample this tick
-            noise[rows, i] = (self.stuck_x - x_true) / max(plant.position_noise_m, 1e-12)
+            x_seen = s.sim.sensed_position(i)  # what the sensor samples this tick (its latency applied)
+            noise[rows, i] = (self.stuck_x - x_seen) / max(plant.position_noise_m, 1e-12)
         return noise
 
 
@@ -145,8 +146,6 @@ class SimRigSession(RigSession):
     """One run on a private copy of the simulated plant."""
 
     def __init__(self, spec: RunSpec) -> None:
-        from rig_worker.sim.session import SimulatedRigSession
-
         imp = dict(spec.imperfections or {})
         plant = plant_from_options(spec.plant if spec.plant is not None else spec.rig.get("plant"), imp)
         controller = controller_from_claim(spec.controller_kind, spec.gains)
@@ -185,8 +184,6 @@ class SimRigSession(RigSession):
         )
 
     def measure(self) -> NDArray[np.float64]:
-        from rig_worker.plant.model import Y_PA, Y_PB, Y_X
-
         y = self.sim.state_vector
         meas = np.array([[y[6 * i + Y_X], y[6 * i + Y_PA], y[6 * i + Y_PB]] for i in range(2)])
         f = self.fault
@@ -242,16 +239,11 @@ class SimRigBackend(RigBackend):
 
     def warm_up(self) -> None:
         """Compile the closed-loop kernel once (numba, cached on disk) before claiming anything."""
-        from rig_worker.controllers.spec import ControllerSpec
-        from rig_worker.plant.params import PlantParams
-        from rig_worker.safety.preflight import ReferenceSamples
-        from rig_worker.sim.session import SimulatedRigSession
-
         n = 20
-        t = np.arange(n) / 1000.0
+        t = np.arange(n) / LOOP_RATE_HZ
         x = np.full((n, 2), PlantParams().stroke_m / 2.0)
         z = np.zeros((n, 2))
         ref = ReferenceSamples(t, x, z, z, z)
-        for spec in (controller_from_claim("adaptive", {}), ControllerSpec(name="pid", kind="pid")):
+        for spec in (controller_from_claim("backstepping", {}), ControllerSpec(name="pid", kind="pid")):
             session = SimulatedRigSession(ref, PlantParams(), spec)  # type: ignore[arg-type]
             session.advance(n)

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import optimize, signal
 
+from rig_worker.controllers.datasheet import RigDatasheet
 from rig_worker.controllers.identifier import (
     REGRESSION_DISCRETISATION,
     SPOOL_DISCRETISATION,
@@ -34,7 +35,7 @@ from rig_worker.controllers.identifier import (
     regression_filters,
 )
 from rig_worker.controllers.spec import THETA_NAMES, valve_model_gains
-from rig_worker.plant.params import PlantParams
+from roadlab_core.wire.run_recording import ACTUATORS
 
 DELAY_CANDIDATES_TICKS = (0, 1, 2, 3)
 FREQ_BOUNDS_HZ = (30.0, 200.0)  # searched spool natural frequency
@@ -86,8 +87,6 @@ class HydraulicIdentification:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, per actuator name."""
-        from server.signal.run_recording import ACTUATORS
-
         return {
             name: {
                 "valve_freq_hz": float(self.valve_freq_hz[i]),
@@ -114,7 +113,7 @@ def identify_hydraulics(
     p_b_pa: NDArray[np.float64],
     u_v: NDArray[np.float64],
     dt_s: float,
-    nominal: PlantParams,
+    nominal: RigDatasheet,
     *,
     bandwidth_hz: float = 40.0,
     skip_s: float = 1.0,
@@ -124,9 +123,8 @@ def identify_hydraulics(
     x_m : (N, 2) measured positions [m]; p_a_pa, p_b_pa : (N, 2) measured chamber pressures [Pa]
     u_v : (N, 2) valve commands as sent [V], the one of tick k computed from the measurements of tick k
     dt_s : loop period [s]
-    nominal : the DATASHEET rig (f_i,nominal, supply pressure, transducer lag; its valve model is
-        the comparison), e.g. PlantParams(), not the simulated plant's `nominal()`, which keeps the
-        true valve
+    nominal : the design model, a RigDatasheet (f_i,nominal, supply pressure, transducer lag; its
+        valve model is the comparison)
     bandwidth_hz : of the regression's low-pass H [Hz]; skip_s : start of the record left out
         (fade-in, filter transients) [s]
     Raises ValueError on mismatched shapes, non-finite samples, a record too short or without excitation.
@@ -209,7 +207,7 @@ class _ActuatorFit:
         known: NDArray[np.float64],
         u_v: NDArray[np.float64],
         p_load: NDArray[np.float64],
-        nominal: PlantParams,
+        nominal: RigDatasheet,
         bandwidth_hz: float,
         dt_s: float,
         start: int,

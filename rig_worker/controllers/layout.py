@@ -70,6 +70,7 @@ BSS_Z1 = 16  # last z1 [m/s]
 BSS_Z2 = 17  # last z2 [Pa]
 BSS_CORR = 18  # 3 entries: with the identifier on, the tracking law's corrections c_i (law uses theta_i c_i)
 BSS_VR2 = 21  # reference velocity squared, low-passed over 0.5 s [m^2/s^2]
+BSS_BIAS = 22  # adapted valve-command offset b^ [V] (the law sends u - b^): rejects a valve null bias
 
 # ---- on-line identifier of f1, f2, f3 (rig_worker/controllers/identifier.py) ----
 # Each filter is a direct-form-II-transposed IIR of order <= 3: 4 numerator then 3 denominator
@@ -89,6 +90,33 @@ ID_WARMUP = 72  # ticks before the identifier updates (filter transients)
 ID_SCALE = 73  # normalisation of y and phi [Pa/s]
 ID_MIN_PHI1 = 74  # no update while |phi_1| (normalised filtered velocity) is below this (valve near null)
 ID_FEED = 75  # 1: the law uses the identified theta (times its corrections); 0: the identifier only monitors
+BS_GB = 76  # bias adaptation gain gamma_b [V^2]: b^' = -gamma_b f3,nom s z2 / P_s^2 - sigma b^ (0: off)
+BS_SIGMA = 77  # leakage (sigma modification) of the bias estimate [1/s]
+BS_BMAX = 78  # projection bound |b^| <= this [V]
+
+# ---- PID + feed-forward extras (the industrial structure) ---------------------------------------
+PID_KAFF = 79  # acceleration feed-forward [V s^2/m]
+PID_KDP = 80  # load-pressure (delta-P) feedback [V/Pa] on the high-passed measured p_A - alpha p_B
+PID_WDP = 81  # delta-P high-pass corner [rad/s] (the static load is not fed back)
+PID_ALPHA_AREA = 82  # area ratio A_B / A_A of the load pressure p_A - alpha p_B [1]
+PIDS_PLF = 11  # delta-P high-pass state: low-passed load pressure [Pa]
+
+# ---- differential cylinder (backstepping) ----------------------------------------------------------
+BS_ALPHA = 83  # area ratio A_B / A_A: the law's load pressure is x3 = p_A - alpha p_B [1]
+BS_KSA = 84  # valve-flow weight of chamber A in s(u): V_t / (2 sqrt 2 V_A0) [1]
+BS_KSB = 85  # ... of chamber B: alpha V_t / (2 sqrt 2 V_B0) [1]
+BS_PT = 86  # tank (return) pressure [Pa]
+BS_KI = 87  # integral action in the first step, z1 = x_r' + k1 e + k_i int(e) - x2 [1/s^2]
+BSS_INT = 23  # int(e) [m s]
+
+# ---- robustness on an untuned rig (backstepping): feedback filter and robust adaptation -----------
+# A biquad (bilinear, direct form II transposed) on the measured load pressure the law feeds back
+# (z2 and the acceleration in phi2'): a low-pass or a notch that keeps the lightly damped wheel-pan /
+# structure mode (30-100 Hz) out of the pressure loop. b0 = 0 means off (the raw pressure is used).
+BS_PF_B0 = 88  # 5 entries: b0, b1, b2, a1, a2 of the pressure feedback filter (a0 = 1)
+BS_THSIGMA = 93  # sigma modification of Eq. 16: theta' = ... - sigma (theta - 1) [1/s]; 0: off
+BS_THRATE = 94  # bound on |theta'| (normalised estimates) [1/s]; 0: unbounded
+BSS_PF_Z = 60  # 2 entries: DF2T states of the pressure feedback filter [Pa]
 
 IDS_Z = 24  # 5 filters x 3 DF2T states (order of ID_F_*)
 IDS_UHIST = 39  # 9 entries: past commands [V], IDS_UHIST + d = command d + 1 ticks ago

@@ -1,27 +1,34 @@
 """Named controller presets: the tuned defaults (with how they were obtained) and the paper's gains.
 
-Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`): scipy
-`differential_evolution` over the log of the listed gains (seed 0, no polish), the same budget
-of closed-loop evaluations per controller (TUNING_BUDGET), minimising a ROBUST objective: the
-mean plus the worst case, halved, of a per-run cost (relative RMSE, plus a penalty on u_rms
-above 1.5 x the perfect feed-forward command, i.e. limit cycling; 10+ for a supervisor trip)
-over the training references (ISO 8608 class B at 50 km/h seed 101 and class D at 30 km/h seed
-202, 5 s each) on six training rigs, the grid bulk modulus {x0.6, x0.8, x1.0} x valve gain
-{x0.8, x1.25}, default imperfections and the bike. Never the benchmark's references; the
-benchmark's rig (x0.7, x1.2) lies inside the grid's region but is not a grid point. Values are
-the optimiser's output rounded to 3 significant digits (TUNED_ON records the run).
+Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`): a bounded
+Nelder-Mead search over the log of the listed gains, started from the previous preset (backstepping:
+from a hand-found stable point, adaptive: from the tuned backstepping gains), the same budget of
+objective evaluations per controller (TUNING_BUDGET), on the Monte-Carlo protocol of issue 10: 50
+random training rigs drawn from the documented ranges (benchmarks/mc_rigs.py), 15 s (the protocol
+asks 30 s: halved for this session's machine) on one of 4 training roads each, three stress rigs
+(valve gain x1.5, one extra tick of delay, wheel-pan mode 60, 30 and 100 Hz) that must complete
+first, objective (mean + worst) / 2 of relative RMSE plus a u_rms penalty (10+ for a trip).
+Held-out rigs and roads and the ../shared/data files are never used. Values are the optimiser's
+output rounded to 3 significant digits (TUNED_ON records the run).
 
 Presets:
-  adaptive           the paper's law (Eq. 8-16, NOTES.md derivation) with normalised estimates,
+  adaptive           the paper's law (Eq. 8-16, derivation in ../shared/paper/NOTES.md) with normalised estimates,
                      projection, exact sign(u), x2 from a differentiating filter, a tuned
                      valve-lag lead and effective mass, and beside it the on-line identifier of
-                     the physical f1, f2, f3 (its estimates are the ones recorded): the default
+                     the physical f1, f2, f3 (its estimates are the ones recorded)
   adaptive-identified  the same law fed by the identifier's estimates, Eq. 16 adapting
                      corrections of them (tuned separately; tracks worse, see docs/simulation.md)
-  backstepping       the same law with adaptation off (ablation)
+  backstepping       the same law with adaptation of f1..f3 off, with integral action, the
+                     valve-offset adaptation and an 18.6 Hz low-pass on the load pressure it feeds
+                     back (the wheel-pan mode); the DEFAULT of `roadlab simulate` and the server:
+                     the best on held-out rigs (median RMSE tied with pid-dp, lowest p95 and
+                     max |e|), no limit cycle, gain margin x2.7 on the default rig (docs/simulation.md)
   adaptive-extended  + extended-state observer (velocity and load force), load compensation,
                      desired-trajectory flow compensation and valve-lag compensation
-  pid                PID with velocity feed-forward, the industry baseline
+  pid                PID with velocity feed-forward, the plain baseline (the default until the
+                     model-based laws were made robust: gain margin x1.48 on the default rig)
+  pid-dp             PID with velocity and acceleration feed-forward and delta-P (dynamic load
+                     pressure) feedback: the structure a lab's commercial servo controller offers
   paper-gains        Table 2's gains taken as SI at 1 kHz (diverges: see docs/simulation.md)
 """
 
@@ -31,13 +38,41 @@ from dataclasses import replace
 
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
-TUNING_BUDGET = 1800  # closed-loop evaluations per controller, each over 2 references x 6 rigs
-TUNED_ON = "benchmarks/tune_controllers.py --budget 1800 (robust grid objective, 5 s references); objectives: pid 0.0423, backstepping 0.0318, adaptive 0.0199, adaptive-identified 0.0284, adaptive-extended 0.0622"
+TUNING_BUDGET = 60  # objective evaluations per controller, each 50 random rigs x 15 s + the 3 stress rigs
+TUNED_ON = (
+    "benchmarks/tune_controllers.py --budget 60 --rigs 50 --duration 15 (local search; credible default rig "
+    "with the wheel-pan mode, 2026-12-17); objectives start -> tuned: backstepping 0.131 -> 0.0824, "
+    "adaptive 6.38 -> 0.151, pid 0.115 -> 0.105, pid-dp 0.108 -> 0.0836 (adaptive-identified, "
+    "adaptive-extended and paper-gains not re-tuned: tuned on the double-rod rig)"
+)
+# the best on held-out rigs of the presets with no limit cycle there and the margin (docs/simulation.md)
+DEFAULT = "backstepping"
 
 PID = ControllerSpec(
     name="pid",
     kind="pid",
-    pid=PidGains(kp_v_m=4560.0, ki_v_m_s=56.2, kd_v_s_m=6.73, kff_v_s_m=15.8, derivative_cutoff_hz=396.0),
+    pid=PidGains(
+        kp_v_m=3400.0,
+        ki_v_m_s=1650.0,
+        kd_v_s_m=12.4,
+        kff_v_s_m=20.7,
+        derivative_cutoff_hz=223.0,
+    ),
+)
+
+PID_DP = ControllerSpec(
+    name="pid-dp",
+    kind="pid",
+    pid=PidGains(
+        kp_v_m=3480.0,
+        ki_v_m_s=557.0,
+        kd_v_s_m=11.8,
+        kff_v_s_m=22.8,
+        derivative_cutoff_hz=186.0,
+        kaff_v_s2_m=0.0484,  # ended within 2 % of its search bound (0.05): widen it at the next tuning
+        kdp_v_pa=7.48e-08,
+        dp_highpass_hz=3.06,
+    ),
 )
 
 # the paper's structure: differentiator velocity, estimated x2 in the flow term, no extras
@@ -50,12 +85,16 @@ BACKSTEPPING = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=755.0,
-        k2_per_s=667.0,
-        k3_per_s=574.0,
-        observer_hz=18.7,
-        mass_factor=2.91,
-        valve_tau_s=0.495e-3,
+        k1_per_s=548.0,
+        k2_per_s=103.0,
+        k3_per_s=1480.0,
+        observer_hz=21.5,
+        mass_factor=4.0,  # ended on its old search bound (4; since widened to 10)
+        valve_tau_s=0.00356,
+        command_filter_hz=70.5,
+        bias_gamma=0.345,
+        integral_per_s2=551.0,  # ~ k1: 1 s integral time (set, not tuned)
+        pressure_filter_hz=18.6,  # low-pass on the fed-back load pressure: the wheel-pan mode's filter
     ),
 )
 
@@ -66,14 +105,24 @@ ADAPTIVE = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=521.0,
-        k2_per_s=661.0,
-        k3_per_s=403.0,
-        observer_hz=125.0,
-        mass_factor=3.71,
-        valve_tau_s=2.84e-3,
-        gamma=(0.000317, 0.0, 0.181),
+        k1_per_s=419.0,
+        k2_per_s=97.5,
+        k3_per_s=1360.0,
+        observer_hz=23.3,
+        mass_factor=3.94,
+        valve_tau_s=0.00358,
+        command_filter_hz=76.0,
+        gamma=(0.00014, 0.0, 0.0193),
         identifier=True,
+        bias_gamma=0.451,
+        integral_per_s2=548.0,  # k1 / k_i = 0.76 s integral time (set, not tuned)
+        pressure_filter_hz=18.6,
+        # robust adaptation: f3^ never below 0.62 x the datasheet's (a low estimate is a high loop
+        # gain), sigma leakage towards the datasheet, a dead zone of 0.5 bar on z2, |theta'| <= 0.5 1/s
+        theta_lo=(0.3, 0.0, 0.619),
+        theta_sigma_per_s=0.0653,
+        deadzone_pa=5.0e4,
+        theta_rate_max_per_s=0.5,
     ),
 )
 
@@ -114,7 +163,7 @@ ADAPTIVE_EXTENDED = ControllerSpec(
 )
 
 # Table 2's gains taken as SI at 1 kHz (k = 9800, 5000, 3600 1/s; Gamma = 700 in the units of
-# f_i, i.e. gamma_i = 700 P_s^2 / f_i,nom^2): error dynamics beyond the Nyquist rate (NOTES.md).
+# f_i, i.e. gamma_i = 700 P_s^2 / f_i,nom^2): error dynamics beyond the Nyquist rate (../shared/paper/NOTES.md).
 PAPER_GAINS = ControllerSpec(
     name="paper-gains",
     kind="backstepping",
@@ -141,6 +190,7 @@ PRESETS: dict[str, ControllerSpec] = {
         ADAPTIVE_IDENTIFIED,
         BACKSTEPPING,
         PID,
+        PID_DP,
         ADAPTIVE_EXTENDED,
         PAPER_GAINS,
     )

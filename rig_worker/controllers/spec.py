@@ -1,8 +1,9 @@
 """Controller choices as frozen dataclasses (gains with units) and their packing into the compiled arrays.
 
-`ControllerSpec.build(plant, dt_s)` turns a choice into (kind, params (2, CP_SIZE), state
-(2, CS_SIZE)) for `controller_step`. Model-based controllers are given the NOMINAL plant
-(what the designer knows: Table 2 values, datasheets), never the simulated "true" one.
+`ControllerSpec.build(datasheet, dt_s)` turns a choice into (kind, params (2, CP_SIZE), state
+(2, CS_SIZE)) for `controller_step`. Model-based controllers are given the design model, a
+`RigDatasheet` (what the lab knows: Table 2 values, catalogues, drawings, or a stored
+identification), never the simulated "true" rig: this package does not import rig_worker.plant.
 """
 
 from __future__ import annotations
@@ -14,16 +15,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rig_worker.controllers import layout as L
+from rig_worker.controllers.datasheet import RigDatasheet
 from rig_worker.controllers.identifier import MAX_DELAY as MAX_IDENTIFIER_DELAY
 from rig_worker.controllers.identifier import pack_identifier
-from rig_worker.plant.params import PlantParams
 
 THETA_NAMES = ("f1", "f2", "f3")
 
 
 @dataclass(frozen=True)
 class PidGains:
-    """PID + velocity feed-forward gains (per actuator, same for both)."""
+    """PID + velocity / acceleration feed-forward + delta-P feedback gains (per actuator, same for both)."""
 
     kp_v_m: float = 2000.0  # [V/m]
     ki_v_m_s: float = 0.0  # [V/(m s)]
@@ -31,6 +32,9 @@ class PidGains:
     kff_v_s_m: float = 15.7  # [V s/m]; nominal inverse flow gain A 10 sqrt(2) / (K_v sqrt(P_s - P_L0))
     derivative_cutoff_hz: float = 100.0  # [Hz]
     reference_lead_s: float = 0.0  # preview of the reference [s] (0: the classic baseline)
+    kaff_v_s2_m: float = 0.0  # acceleration feed-forward [V s^2/m]
+    kdp_v_pa: float = 0.0  # delta-P (dynamic load pressure) feedback [V/Pa]
+    dp_highpass_hz: float = 1.0  # corner of the delta-P high-pass [Hz]
 
 
 @dataclass(frozen=True)
@@ -67,10 +71,32 @@ class BacksteppingGains:
     valve_model_freq_hz: float | None = None  # spool natural frequency [Hz]
     valve_model_zeta: float | None = None  # spool damping ratio [1]
     valve_model_delay_ticks: int | None = None  # I/O delay [loop ticks]
+    # valve-offset (null bias) adaptation: u = u_law - b^, b^' = -gamma_b f3 s z2 / P_s^2 - sigma b^
+    bias_gamma: float = 0.0  # [V^2]; 0: off
+    bias_sigma_per_s: float = 0.01  # leakage of b^ [1/s] (sigma modification: forgets in ~100 s)
+    bias_max_v: float = 2.0  # projection |b^| <= this [V] (20 % of the command range)
+    # integral action in the first backstepping step: z1 = x_r' + k1 e + k_i int(e) - x2 (0: off)
+    integral_per_s2: float = 0.0  # k_i [1/s^2]
+    # feedback filter on the measured load pressure the law feeds back (against a structural mode):
+    # "lowpass" (2nd order, Q = pressure_filter_q, 0.707: Butterworth) or "notch" at pressure_filter_hz
+    pressure_filter_hz: float = 0.0  # [Hz]; 0: off
+    pressure_filter: str = "lowpass"
+    pressure_filter_q: float = 0.707  # [1]
+    # robust adaptation of Eq. 16: leakage towards the design model and a rate bound
+    theta_sigma_per_s: float = 0.0  # theta' = ... - sigma (theta - 1) [1/s]; 0: off
+    theta_rate_max_per_s: float = 0.0  # |theta'| <= this [1/s]; 0: unbounded
 
     def __post_init__(self) -> None:
         if self.observer not in ("eso", "diff"):
             raise ValueError("observer must be 'eso' or 'diff'")
+        if self.pressure_filter not in ("lowpass", "notch"):
+            raise ValueError("pressure_filter must be 'lowpass' or 'notch'")
+        for name in ("pressure_filter_hz", "theta_sigma_per_s", "theta_rate_max_per_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        if not (np.isfinite(self.pressure_filter_q) and self.pressure_filter_q > 0):
+            raise ValueError(f"pressure_filter_q must be positive, got {self.pressure_filter_q}")
         for lo, hi in zip(self.theta_lo, self.theta_hi, strict=True):
             if not lo <= 1.0 <= hi:
                 raise ValueError("projection bounds must contain the nominal value 1")
@@ -118,11 +144,17 @@ class ControllerSpec:
         gains = asdict(self.pid if self.kind == "pid" else self.backstepping)
         return {"name": self.name, "kind": self.kind, "gains": gains}
 
-    def build(self, plant: PlantParams, dt_s: float) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
-        """(kind, params (2, CP_SIZE), state (2, CS_SIZE)) for `controller_step`, from the nominal plant."""
+    def build(
+        self, datasheet: RigDatasheet, dt_s: float
+    ) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
+        """(kind, params (2, CP_SIZE), state (2, CS_SIZE)) for `controller_step`, from the design model."""
+        if not isinstance(datasheet, RigDatasheet):
+            raise TypeError(
+                f"controllers are built from a RigDatasheet (the design model), got {type(datasheet).__name__}"
+            )
         if not dt_s > 0:
             raise ValueError("dt_s must be positive")
-        nominal = plant.nominal()
+        nominal = datasheet
         params = np.zeros((2, L.CP_SIZE))
         state = np.zeros((2, L.CS_SIZE))
         params[:, L.CP_DT] = dt_s
@@ -136,6 +168,10 @@ class ControllerSpec:
             params[:, L.PID_WD] = 2 * np.pi * pg.derivative_cutoff_hz
             params[:, L.PID_ALPHA] = 1.0 - np.exp(-2 * np.pi * pg.derivative_cutoff_hz * dt_s)
             params[:, L.CP_LEAD] = pg.reference_lead_s
+            params[:, L.PID_KAFF] = pg.kaff_v_s2_m
+            params[:, L.PID_KDP] = pg.kdp_v_pa
+            params[:, L.PID_WDP] = 2 * np.pi * pg.dp_highpass_hz
+            params[:, L.PID_ALPHA_AREA] = nominal.area_b_m2 / nominal.area_a_m2
             return L.KIND_PID, params, state
         if self.kind != "backstepping":
             raise ValueError(f"unknown controller kind {self.kind!r}")
@@ -162,6 +198,18 @@ class ControllerSpec:
             p[L.BS_ADAPT_VMIN] = g.adapt_min_velocity_m_s
             p[L.BS_DESIRED] = 1.0 if g.desired_compensation else 0.0
             p[L.CP_LEAD] = g.reference_lead_s
+            p[L.BS_ALPHA] = nominal.area_b_m2 / nominal.area_a_m2
+            p[L.BS_KSA], p[L.BS_KSB] = nominal.valve_weights()
+            p[L.BS_PT] = nominal.tank_pressure_pa
+            p[L.BS_KI] = g.integral_per_s2
+            p[L.BS_GB] = g.bias_gamma
+            p[L.BS_SIGMA] = g.bias_sigma_per_s
+            p[L.BS_BMAX] = g.bias_max_v
+            p[L.BS_PF_B0 : L.BS_PF_B0 + 5] = feedback_biquad(
+                g.pressure_filter, g.pressure_filter_hz, g.pressure_filter_q, dt_s
+            )
+            p[L.BS_THSIGMA] = g.theta_sigma_per_s
+            p[L.BS_THRATE] = g.theta_rate_max_per_s
             state[i, L.CS_THETA : L.CS_THETA + 3] = g.theta_initial
             if g.identifier:
                 pack_identifier(
@@ -180,13 +228,29 @@ class ControllerSpec:
         return L.KIND_BACKSTEPPING, params, state
 
 
+def feedback_biquad(kind: str, freq_hz: float, q: float, dt_s: float) -> NDArray[np.float64]:
+    """(5,) b0, b1, b2, a1, a2 (a0 = 1) of a unity-DC-gain low-pass or notch at freq_hz (bilinear, pre-warped;
+    RBJ cookbook); all zeros (off) when freq_hz is 0 or at or above the Nyquist frequency."""
+    if freq_hz <= 0.0 or freq_hz >= 0.5 / dt_s:
+        return np.zeros(5)
+    w0 = 2.0 * np.pi * freq_hz * dt_s
+    alpha = np.sin(w0) / (2.0 * q)
+    c = np.cos(w0)
+    if kind == "lowpass":
+        b = np.array([(1.0 - c) / 2.0, 1.0 - c, (1.0 - c) / 2.0])
+    else:
+        b = np.array([1.0, -2.0 * c, 1.0])
+    a0 = 1.0 + alpha
+    return np.concatenate([b / a0, np.array([-2.0 * c, 1.0 - alpha]) / a0])
+
+
 def valve_model_gains(freq_hz: float, zeta: float, delay_ticks: int) -> dict[str, Any]:
     """BacksteppingGains values that give the on-line identifier this valve model."""
     return {"valve_model_freq_hz": freq_hz, "valve_model_zeta": zeta, "valve_model_delay_ticks": delay_ticks}
 
 
-def datasheet_valve_model(designed: PlantParams) -> dict[str, Any]:
-    """The identifier's valve model of the rig as designed (a simulated plant's nominal() keeps its true valve)."""
+def datasheet_valve_model(designed: RigDatasheet) -> dict[str, Any]:
+    """The identifier's valve model of the rig as designed."""
     return valve_model_gains(designed.valve_freq_hz, designed.valve_zeta, designed.io_delay_ticks)
 
 

@@ -1,10 +1,12 @@
-"""Parameters of the simulated rig (two servo-hydraulic actuators, sensors, I/O, motorcycle) with sourced defaults.
+"""Parameters of the simulated rig (two servo-hydraulic actuators, sensors, I/O, motorcycle).
 
-Every default cites its source: [T2] the paper's Table 2, [DS]/[LIT]/[EST] the tags of
-`shared/paper/RIG-DEFAULTS.md`. `PlantParams.to_array()` packs the values into the float64
-vector the compiled plant reads, indexed by the `P_*` constants below. The `*_factor`
-fields turn the nominal rig into the "true" one (e.g. warm aerated oil: bulk modulus x0.7;
-valve gain +20 %); `nominal()` returns the same rig with both factors at 1.
+Names, kinds, units, ranges, defaults and sources live in ONE table,
+`roadlab_core.rig_description.PLANT_PARAMETERS` (the server validates sim rigs against it): every
+field below takes its default from there and `__post_init__` refuses exactly what the table
+refuses. `PlantParams.to_array()` packs the values into the float64 vector the compiled plant
+reads, indexed by the `P_*` constants below. The `*_factor` fields turn the nominal rig into the
+"true" one (e.g. warm aerated oil: bulk modulus x0.7; valve gain +20 %); `nominal()` returns the
+same rig with both factors at 1.
 """
 
 from __future__ import annotations
@@ -14,108 +16,132 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from roadlab_core.rig_description import MAX_DELAY_TICKS, PLANT_PARAMETERS, plant_problems
+
 GRAVITY_M_S2 = 9.81
+PUMP_BAND_PA = 5e5  # pressure-compensator band of the pump: full flow 5 bar below the setting [Pa] [EST]
+SUPPLY_LINE_COMPLIANCE_M3_PA = 2e-3 / 1.4e9  # oil in the P line and manifolds, 2 l [m^3/Pa] [EST]
+GAS_EXPONENT = 1.4  # accumulator nitrogen, adiabatic (cycles of a second or less) [1] [LIT]
+_D = {name: p.default for name, p in PLANT_PARAMETERS.items()}
 
 
 @dataclass(frozen=True)
 class PlantParams:
-    """The simulated rig, SI units. Both actuators share the hydraulic hardware."""
+    """The simulated rig, SI units; see `roadlab_core.rig_description` for each field. Both actuators share the hardware."""
 
-    # --- supply and cylinder (double-rod: the paper's A is the 80/56 annulus on both sides) ---
-    supply_pressure_pa: float = 210e5  # [T2] 210 bar
-    tank_pressure_pa: float = 0.0  # gauge
-    area_a_m2: float = 256.4e-5  # [T2] annulus of 80/56 mm
-    area_b_m2: float = 256.4e-5  # [T2] same: the P_L model of Eq. 6 implies a symmetric cylinder
-    stroke_m: float = 0.125  # [T2]/paper 2.4.1
-    dead_volume_m3: float = 1.0e-4  # [EST] 0.1 l per side (hoses, manifold)
-    bulk_modulus_pa: float = 1.4e9  # [T2] pure oil; RIG-DEFAULTS: effective 1.0 GPa (= x0.7)
-    bulk_modulus_factor: float = 1.0  # true / nominal
-    internal_leakage_m3_s_pa: float = 1.3324e-16  # [T2] C_tl, across the piston
+    # --- supply and cylinder (single-rod differential by default, paper 2.4.1) ---
+    supply_pressure_pa: float = float(_D["supply_pressure_pa"])
+    tank_pressure_pa: float = float(_D["tank_pressure_pa"])
+    area_a_m2: float = float(_D["area_a_m2"])
+    area_b_m2: float = float(_D["area_b_m2"])
+    double_rod: bool = bool(_D["double_rod"])
+    stroke_m: float = float(_D["stroke_m"])
+    dead_volume_m3: float = float(_D["dead_volume_m3"])
+    hose_volume_m3: float = float(_D["hose_volume_m3"])
+    hose_bulk_modulus_pa: float = float(_D["hose_bulk_modulus_pa"])
+    bulk_modulus_pa: float = float(_D["bulk_modulus_pa"])
+    bulk_modulus_factor: float = float(_D["bulk_modulus_factor"])
+    internal_leakage_m3_s_pa: float = float(_D["internal_leakage_m3_s_pa"])
     # --- servo valve, MOOG D661 class ---
-    valve_rated_flow_m3_s: float = 1.0e-3  # [DS/EST] 60 l/min at full opening ...
-    valve_rated_dp_pa: float = 35e5  # [DS] ... and 35 bar per land (70 bar across the valve)
-    valve_gain_factor: float = 1.0  # true / nominal flow gain
-    valve_freq_hz: float = 80.0  # [LIT/EST] spool 2nd order
-    valve_zeta: float = 0.7  # [LIT/EST]
-    valve_rate_limit_per_s: float = 1.0 / 6.5e-3  # [DS/EST] 0-100 % opening in 6.5 ms
-    valve_null_leakage_m3_s: float = 5.0e-5  # [EST] 3 l/min P->T at 210 bar (laminar lands)
-    valve_linear_dp_pa: float = 1.0e5  # orifice law regularised (linear) below this drop
+    valve_rated_flow_m3_s: float = float(_D["valve_rated_flow_m3_s"])
+    valve_rated_dp_pa: float = float(_D["valve_rated_dp_pa"])
+    valve_gain_factor: float = float(_D["valve_gain_factor"])
+    valve_freq_hz: float = float(_D["valve_freq_hz"])
+    valve_zeta: float = float(_D["valve_zeta"])
+    valve_rate_limit_per_s: float = float(_D["valve_rate_limit_per_s"])
+    valve_null_leakage_m3_s: float = float(_D["valve_null_leakage_m3_s"])
+    valve_linear_dp_pa: float = float(_D["valve_linear_dp_pa"])
+    valve_null_bias: float = float(_D["valve_null_bias"])
+    valve_null_drift: float = float(_D["valve_null_drift"])
+    valve_null_drift_period_s: float = float(_D["valve_null_drift_period_s"])
+    valve_threshold: float = float(_D["valve_threshold"])
+    valve_hysteresis: float = float(_D["valve_hysteresis"])
+    # --- structure (wheel pan on the rod end) and the shared supply ---
+    structural_mode_hz: float = float(_D["structural_mode_hz"])
+    structural_zeta: float = float(_D["structural_zeta"])
+    rod_end_backlash_m: float = float(_D["rod_end_backlash_m"])
+    pump_flow_m3_s: float = float(_D["pump_flow_m3_s"])
+    accumulator_volume_m3: float = float(_D["accumulator_volume_m3"])
+    accumulator_precharge_pa: float = float(_D["accumulator_precharge_pa"])
     # --- seal friction (smooth Stribeck) and end stops ---
-    coulomb_friction_n: float = 300.0  # [LIT/EST] PTFE servo seals
-    breakaway_ratio: float = 1.3  # [EST]
-    stribeck_velocity_m_s: float = 0.01  # [EST]
-    friction_smoothing_m_s: float = 3e-3  # tanh width of the Coulomb term [EST, numerical]
-    viscous_friction_n_s_m: float = 2000.0  # [EST]
-    end_stop_stiffness_n_m: float = 1.0e7  # [EST] cushioned steel stop
-    end_stop_damping_n_s_m: float = 2.0e4  # [EST]
+    coulomb_friction_n: float = float(_D["coulomb_friction_n"])
+    breakaway_ratio: float = float(_D["breakaway_ratio"])
+    stribeck_velocity_m_s: float = float(_D["stribeck_velocity_m_s"])
+    friction_smoothing_m_s: float = float(_D["friction_smoothing_m_s"])
+    viscous_friction_n_s_m: float = float(_D["viscous_friction_n_s_m"])
+    end_stop_stiffness_n_m: float = float(_D["end_stop_stiffness_n_m"])
+    end_stop_damping_n_s_m: float = float(_D["end_stop_damping_n_s_m"])
     # --- moving parts of each actuator ---
-    piston_mass_kg: float = 4.0  # [T2]
-    platform_mass_kg: float = 10.0  # [EST] wheel pan + adapter on the rod
+    piston_mass_kg: float = float(_D["piston_mass_kg"])
+    platform_mass_kg: float = float(_D["platform_mass_kg"])
     # --- sensors and I/O (B&R X20 class, 1 kHz) ---
-    position_noise_m: float = 0.5e-6  # [DS/EST] 0.5 LSB rms
-    position_lsb_m: float = 1e-6  # [DS] 1 um SSI resolution
-    pressure_noise_pa: float = 0.2e5  # [EST] rms, inside the +/-0.63 bar accuracy band
-    pressure_lsb_pa: float = 250e5 / 32768  # [DS] 250 bar FS on a 16-bit input
-    pressure_tau_s: float = 0.7e-3  # [DS/EST] transducer first-order lag
-    output_lsb_v: float = 20.0 / 65536  # [DS] 16 bit over +/-10 V
-    output_max_v: float = 10.0  # [DS]
-    io_delay_ticks: int = 1  # [EST] one loop sample between reading and the valve seeing u
-    imperfections: bool = True  # False: ideal sensors (no noise, no quantisation), no friction
+    position_noise_m: float = float(_D["position_noise_m"])
+    position_lsb_m: float = float(_D["position_lsb_m"])
+    pressure_noise_pa: float = float(_D["pressure_noise_pa"])
+    pressure_lsb_pa: float = float(_D["pressure_lsb_pa"])
+    pressure_tau_s: float = float(_D["pressure_tau_s"])
+    output_lsb_v: float = float(_D["output_lsb_v"])
+    output_max_v: float = float(_D["output_max_v"])
+    io_delay_ticks: int = int(_D["io_delay_ticks"])
+    io_delay_fraction: float = float(_D["io_delay_fraction"])
+    position_latency_s: float = float(_D["position_latency_s"])
+    imperfections: bool = bool(_D["imperfections"])  # False: ideal sensors and valve, no friction
     # --- motorcycle, Honda Monkey 125 class, no rider, pitch plane ---
-    bike_mass_kg: float = 104.0  # [DS] curb
-    front_weight_share: float = 0.47  # [EST]
-    wheelbase_m: float = 1.145  # [DS]
-    sprung_pitch_inertia_kg_m2: float = 8.0  # [EST]
-    unsprung_front_kg: float = 8.0  # [EST]
-    unsprung_rear_kg: float = 12.0  # [EST]
-    suspension_front_n_m: float = 6.0e3  # [EST] wheel rate
-    suspension_rear_n_m: float = 15.0e3  # [EST]
-    suspension_front_n_s_m: float = 600.0  # [EST]
-    suspension_rear_n_s_m: float = 1000.0  # [EST]
-    tyre_front_n_m: float = 110e3  # [EST]
-    tyre_rear_n_m: float = 130e3  # [EST]
-    tyre_damping_n_s_m: float = 100.0  # [EST]
-    with_bike: bool = True
+    bike_mass_kg: float = float(_D["bike_mass_kg"])
+    front_weight_share: float = float(_D["front_weight_share"])
+    wheelbase_m: float = float(_D["wheelbase_m"])
+    sprung_pitch_inertia_kg_m2: float = float(_D["sprung_pitch_inertia_kg_m2"])
+    unsprung_front_kg: float = float(_D["unsprung_front_kg"])
+    unsprung_rear_kg: float = float(_D["unsprung_rear_kg"])
+    suspension_front_n_m: float = float(_D["suspension_front_n_m"])
+    suspension_rear_n_m: float = float(_D["suspension_rear_n_m"])
+    suspension_front_n_s_m: float = float(_D["suspension_front_n_s_m"])
+    suspension_rear_n_s_m: float = float(_D["suspension_rear_n_s_m"])
+    tyre_front_n_m: float = float(_D["tyre_front_n_m"])
+    tyre_rear_n_m: float = float(_D["tyre_rear_n_m"])
+    tyre_damping_n_s_m: float = float(_D["tyre_damping_n_s_m"])
+    with_bike: bool = bool(_D["with_bike"])
 
     def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if isinstance(value, bool):
-                continue
-            if not np.isfinite(value):
-                raise ValueError(f"plant parameter {name} must be finite")
-        positive = [
-            "supply_pressure_pa",
-            "area_a_m2",
-            "area_b_m2",
-            "stroke_m",
-            "dead_volume_m3",
-            "bulk_modulus_pa",
-            "bulk_modulus_factor",
-            "valve_rated_flow_m3_s",
-            "valve_rated_dp_pa",
-            "valve_gain_factor",
-            "valve_freq_hz",
-            "valve_zeta",
-            "valve_rate_limit_per_s",
-            "valve_linear_dp_pa",
-            "friction_smoothing_m_s",
-            "piston_mass_kg",
-            "output_max_v",
-            "wheelbase_m",
-        ]
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ValueError(f"plant parameter {name} must be positive, got {getattr(self, name)}")
-        if self.io_delay_ticks < 0 or self.io_delay_ticks > MAX_DELAY_TICKS:
-            raise ValueError(f"io_delay_ticks must be in 0..{MAX_DELAY_TICKS}")
-        if not 0.0 < self.front_weight_share < 1.0:
-            raise ValueError("front_weight_share must be in (0, 1)")
+        values = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in asdict(self).items()}
+        problems = plant_problems(values, where="plant parameter")
+        if problems:
+            raise ValueError("; ".join(problems))
+        if (
+            self.double_rod
+        ):  # both chambers have the annulus: every reader of area_a_m2 sees the same cylinder
+            object.__setattr__(self, "area_a_m2", self.area_b_m2)
 
     # ---- derived quantities --------------------------------------------------------------
+    @property
+    def chamber_area_a_m2(self) -> float:
+        """Area of chamber A [m^2] (= area_a_m2, which a double-rod rig sets to area_b_m2)."""
+        return self.area_a_m2
+
+    @property
+    def area_ratio(self) -> float:
+        """A_A / A_B (1.96 for the paper's 80/56 mm cylinder, 1 double-rod)."""
+        return self.chamber_area_a_m2 / self.area_b_m2
+
     @property
     def moving_mass_kg(self) -> float:
         """Mass rigidly moving with each rod (piston + platform) [kg]."""
         return self.piston_mass_kg + self.platform_mass_kg
+
+    @property
+    def pan_stiffness_n_m(self) -> float:
+        """Stiffness of the rod-end connection carrying the wheel pan [N/m]; 0 when the pan is rigid."""
+        return self.platform_mass_kg * (2.0 * np.pi * self.structural_mode_hz) ** 2
+
+    def static_supply_pressure_pa(self) -> float:
+        """Supply pressure at rest [Pa]: the pump's compensator balancing the valves' null leakage
+        (both actuators, 2 c (p_s - p_t) each); the setting itself with an ideal supply."""
+        ps = self.supply_pressure_pa
+        if self.pump_flow_m3_s <= 0.0:
+            return ps
+        g = self.pump_flow_m3_s / PUMP_BAND_PA
+        leak = 2.0 * self.null_leak_conductance  # both actuators: c (p_s - p_A) + c (p_s - p_B) each
+        return (g * ps + leak * self.tank_pressure_pa) / (g + leak)
 
     @property
     def valve_coefficient(self) -> float:
@@ -144,16 +170,20 @@ class PlantParams:
     def hydraulic_coefficients(self) -> tuple[float, float, float]:
         """f1 [Pa/m], f2 [1/s], f3 [Pa/(s V sqrt(Pa))] of Eq. 6-7 for THIS rig at mid-stroke.
 
-        With V_t = 2 (dead volume + A stroke / 2) (both chambers at mid-stroke) and the valve
+        With V_t = 2 (dead volume + hose volume x beta / beta_hose + A stroke / 2) (both chambers at
+        mid-stroke, the hoses as the oil volume of the same compliance) and the valve
         written as Q_L = K_v / (10 sqrt 2) sqrt(P_s - sign(u) P_L) u, u in volts:
         f1 = -4 beta A / V_t, f2 = -4 beta (C_tl + c_null) / V_t, f3 = 4 beta K_v / (10 sqrt(2) V_t).
         These are Eq. 7 with C_d w k_i / sqrt(rho) = K_v / (10 sqrt 2); the null-leakage of the
         valve lands adds to the paper's C_tl.
         """
         beta = self.bulk_modulus_pa * self.bulk_modulus_factor
-        v_t = 2.0 * (self.dead_volume_m3 + self.area_a_m2 * self.stroke_m / 2.0)
+        area = self.chamber_area_a_m2
+        # the hoses' compliance as the oil volume that would have it
+        hose = self.hose_volume_m3 * beta / self.hose_bulk_modulus_pa
+        v_t = 2.0 * (self.dead_volume_m3 + hose + area * self.stroke_m / 2.0)
         kv = self.valve_coefficient * self.valve_gain_factor
-        f1 = -4.0 * beta * self.area_a_m2 / v_t
+        f1 = -4.0 * beta * area / v_t
         f2 = -4.0 * beta * (self.internal_leakage_m3_s_pa + self.null_leak_conductance) / v_t
         f3 = 4.0 * beta * kv / (self.output_max_v * np.sqrt(2.0) * v_t)
         return f1, f2, f3
@@ -163,17 +193,16 @@ class PlantParams:
         return np.asarray(self.hydraulic_coefficients()) / np.asarray(self.nominal().hydraulic_coefficients())
 
     def hydraulic_natural_frequency_hz(self, moving_mass_kg: float | None = None) -> float:
-        """Oil-column natural frequency at mid-stroke for `moving_mass_kg` (default piston + platform)."""
+        """Oil-column natural frequency at mid-stroke for `moving_mass_kg` (default piston + platform).
+
+        Chamber compliance (V_0 + A x) / beta + V_hose / beta_hose per side; stiffness A^2 / C summed."""
         m = self.moving_mass_kg if moving_mass_kg is None else moving_mass_kg
         beta = self.bulk_modulus_pa * self.bulk_modulus_factor
-        v_a = self.dead_volume_m3 + self.area_a_m2 * self.stroke_m / 2
-        v_b = self.dead_volume_m3 + self.area_b_m2 * self.stroke_m / 2
-        return float(np.sqrt(beta / m * (self.area_a_m2**2 / v_a + self.area_b_m2**2 / v_b)) / (2 * np.pi))
-
-    def max_velocity_m_s(self, load_pressure_fraction: float = 2.0 / 3.0) -> float:
-        """Piston speed the fully open valve sustains at P_L = fraction x P_s [m/s] (nominal gain)."""
-        dp_land = self.supply_pressure_pa * (1.0 - load_pressure_fraction) / 2.0
-        return float(self.valve_coefficient * np.sqrt(dp_land) / self.area_a_m2)
+        aa = self.chamber_area_a_m2
+        hose = self.hose_volume_m3 / self.hose_bulk_modulus_pa  # hose compliance per side [m^3/Pa]
+        c_a = (self.dead_volume_m3 + aa * self.stroke_m / 2) / beta + hose
+        c_b = (self.dead_volume_m3 + self.area_b_m2 * self.stroke_m / 2) / beta + hose
+        return float(np.sqrt((aa**2 / c_a + self.area_b_m2**2 / c_b) / m) / (2 * np.pi))
 
     def to_array(self) -> NDArray[np.float64]:
         """Pack into the float64 vector read by the compiled plant (indices P_*)."""
@@ -183,7 +212,7 @@ class PlantParams:
         sprung = self.bike_mass_kg - self.unsprung_front_kg - self.unsprung_rear_kg
         p[P_PS] = self.supply_pressure_pa
         p[P_PT] = self.tank_pressure_pa
-        p[P_AA] = self.area_a_m2
+        p[P_AA] = self.chamber_area_a_m2
         p[P_AB] = self.area_b_m2
         p[P_STROKE] = self.stroke_m
         p[P_V0] = self.dead_volume_m3
@@ -212,6 +241,14 @@ class PlantParams:
         p[P_UQ] = self.output_lsb_v if imp else 0.0
         p[P_UMAX] = self.output_max_v
         p[P_DELAY] = float(self.io_delay_ticks)
+        p[P_BIAS] = self.valve_null_bias if imp else 0.0
+        p[P_DRIFT] = self.valve_null_drift if imp else 0.0
+        p[P_DRIFT_W] = 2.0 * np.pi / self.valve_null_drift_period_s
+        p[P_THRESH] = self.valve_threshold if imp else 0.0
+        p[P_HYST] = self.valve_hysteresis if imp else 0.0
+        p[P_DFRAC] = self.io_delay_fraction
+        p[P_XLAT] = self.position_latency_s if imp else 0.0
+        p[P_HOSE_C] = self.hose_volume_m3 / self.hose_bulk_modulus_pa
         p[P_BIKE] = 1.0 if self.with_bike else 0.0
         p[P_W0] = loads[0]
         p[P_W1] = loads[1]
@@ -230,10 +267,26 @@ class PlantParams:
         p[P_KT0] = self.tyre_front_n_m
         p[P_KT1] = self.tyre_rear_n_m
         p[P_CT] = self.tyre_damping_n_s_m
+        k_pan = self.pan_stiffness_n_m
+        p[P_KPAN] = k_pan
+        if k_pan > 0.0:  # the pan on its own spring: the piston moves alone in the cylinder
+            p[P_MPIST] = self.piston_mass_kg
+            p[P_MPAN] = self.platform_mass_kg
+            p[P_CPAN] = 2.0 * self.structural_zeta * np.sqrt(k_pan * self.platform_mass_kg)
+            p[P_GAP] = self.rod_end_backlash_m if imp else 0.0
+            # static compression of the connection under the pan and its wheel's load
+            p[P_ES0] = -(self.platform_mass_kg * GRAVITY_M_S2 + loads[0]) / k_pan
+            p[P_ES1] = -(self.platform_mass_kg * GRAVITY_M_S2 + loads[1]) / k_pan
+        else:
+            p[P_MPIST] = self.moving_mass_kg
+        p[P_QPUMP] = self.pump_flow_m3_s
+        p[P_PBAND] = PUMP_BAND_PA
+        p[P_ACCV] = self.accumulator_volume_m3
+        p[P_ACCP0] = self.accumulator_precharge_pa
+        p[P_CLINE] = SUPPLY_LINE_COMPLIANCE_M3_PA
+        p[P_GASN] = GAS_EXPONENT
         return p
 
-
-MAX_DELAY_TICKS = 8
 
 # ---- plant parameter vector indices ---------------------------------------------------------
 (
@@ -241,5 +294,10 @@ MAX_DELAY_TICKS = 8
     P_FC, P_FS, P_VS, P_VEPS, P_BV, P_KSTOP, P_CSTOP, P_MP, P_G,
     P_XN, P_XQ, P_PN, P_PQ, P_PTAU, P_UQ, P_UMAX, P_DELAY,
     P_BIKE, P_W0, P_W1, P_MS, P_IS, P_LF, P_LR, P_MU0, P_MU1, P_KS0, P_KS1, P_CS0, P_CS1, P_KT0, P_KT1, P_CT,
+    P_BIAS, P_DRIFT, P_DRIFT_W, P_THRESH, P_HYST, P_DFRAC, P_XLAT, P_HOSE_C,
+    P_KPAN, P_CPAN, P_GAP, P_MPIST, P_MPAN, P_ES0, P_ES1,
+    P_QPUMP, P_PBAND, P_ACCV, P_ACCP0, P_CLINE, P_GASN,
     P_SIZE,
-) = range(48)  # fmt: skip
+) = range(69)  # fmt: skip
+
+__all__ = ["GRAVITY_M_S2", "MAX_DELAY_TICKS", "PlantParams"]

@@ -4,7 +4,8 @@ The rig record gives geometry and limits (`server/rigs/schemas.py`: stroke_margi
 max_velocity_m_s, max_acceleration_m_s2, following_error_m, pressure_max_pa); the run's
 effective limits override them. Optional supervisor tunables may ride along in the same
 dict (u_sat_v, saturation_max_s, fade_s, stuck_s, sensor_range_m, pressure_sensor_max_pa,
-stuck_velocity_m_s, link_timeout_s); anything missing takes `make_limits`' default.
+stuck_velocity_m_s, link_timeout_s, oscillation_floor_v, oscillation_ratio,
+oscillation_hold_s, oscillation_kff_v_s_m, oscillation_tau_s); anything missing takes `make_limits`' default.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from numpy.typing import NDArray
 
 from rig_worker.safety.preflight import Envelope
 from rig_worker.safety.runtime import make_limits
+from roadlab_core.loop_rate import LOOP_RATE_HZ
 
 _TUNABLES = (
     "u_sat_v",
@@ -26,6 +28,11 @@ _TUNABLES = (
     "pressure_sensor_max_pa",
     "stuck_velocity_m_s",
     "link_timeout_s",
+    "oscillation_floor_v",
+    "oscillation_ratio",
+    "oscillation_hold_s",
+    "oscillation_kff_v_s_m",
+    "oscillation_tau_s",
 )
 
 
@@ -51,6 +58,6 @@ def supervisor_limits(rig: dict[str, Any], run_limits: dict[str, Any] | None) ->
 
 
 def preflight_envelope(
-    rig: dict[str, Any], run_limits: dict[str, Any] | None, loop_rate_hz: float = 1000.0
+    rig: dict[str, Any], run_limits: dict[str, Any] | None, loop_rate_hz: float = LOOP_RATE_HZ
 ) -> Envelope:
     return Envelope.from_rig(rig, effective_limits(rig, run_limits), loop_rate_hz=loop_rate_hz)

@@ -7,57 +7,14 @@ references hold `mid_stroke_m` at rest), the same coordinate the supervisor and 
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-
-@dataclass(frozen=True)
-class ReferenceSamples:
-    """A reference sampled at the loop rate.
-
-    t_s : (N,) s; x_m, v_m_s, a_m_s2, j_m_s3 : (N, 2) position [m, actuator coordinate] and its
-    first three derivatives, columns front, rear.
-    """
-
-    t_s: NDArray[np.float64]
-    x_m: NDArray[np.float64]
-    v_m_s: NDArray[np.float64]
-    a_m_s2: NDArray[np.float64]
-    j_m_s3: NDArray[np.float64]
-
-    @classmethod
-    def from_npz_bytes(cls, data: bytes) -> ReferenceSamples:
-        """Parse `GET /api/references/{id}/samples?format=npz`; ValueError with a reason if malformed."""
-        try:
-            with np.load(io.BytesIO(data), allow_pickle=False) as z:
-                arrays = {
-                    k: np.asarray(z[k], dtype=np.float64) for k in ("t_s", "x_m", "v_m_s", "a_m_s2", "j_m_s3")
-                }
-        except (OSError, KeyError, ValueError, EOFError) as exc:
-            raise ValueError(f"not a valid reference sample file: {exc}") from None
-        n = arrays["t_s"].shape[0] if arrays["t_s"].ndim == 1 else -1
-        if n < 2:
-            raise ValueError("reference t_s must be a 1-D array of at least 2 samples")
-        for k in ("x_m", "v_m_s", "a_m_s2", "j_m_s3"):
-            if arrays[k].shape != (n, 2):
-                raise ValueError(f"reference {k} must have shape ({n}, 2), got {arrays[k].shape}")
-        return cls(**arrays)
-
-    @property
-    def n(self) -> int:
-        return int(self.t_s.shape[0])
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.t_s[-1] - self.t_s[0])
-
-    def stacked(self) -> NDArray[np.float64]:
-        """(N, 2, 4): x, v, a, jerk per actuator, the layout the loop reads per tick."""
-        return np.stack([self.x_m, self.v_m_s, self.a_m_s2, self.j_m_s3], axis=-1)
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.wire.reference_samples import ReferenceSamples
 
 
 @dataclass(frozen=True)
@@ -69,7 +26,7 @@ class Envelope:
     stroke_margin_m: float
     max_velocity_m_s: float
     max_acceleration_m_s2: float
-    loop_rate_hz: float = 1000.0
+    loop_rate_hz: float = LOOP_RATE_HZ
     rest_position_tol_m: float = 0.5e-3  # start and end must agree within this (the hold)
     rest_velocity_tol_m_s: float = 1e-3  # "at rest": |v| below this at both ends
     rest_acceleration_tol_m_s2: float = 0.05  # "at rest": |a| below this at both ends

@@ -25,6 +25,7 @@ Detectors, per actuator (0 front, 1 rear), in the order they are evaluated:
 |---|---|---|
 | `S_REQUEST` set from outside: operator abort, stop signal (SIGTERM), lease lost | request | fade |
 | `S_REQUEST = TRIP_LINK_WATCHDOG`, or no fresh link frame for `L_LINK_TIMEOUT_S` | link watchdog | null |
+| a physical rig's status bits: e-stop, interlock, its own limit, hydraulics lost (latched by the rig link's loop with `_latch`) | rig status | null |
 | any of x, p_A, p_B not finite | feedback NaN | null |
 | x outside [-L_X_RANGE_M, stroke + L_X_RANGE_M] or p outside the transducer's range | feedback out of range | null |
 | x outside [L_X_MIN_M, L_X_MAX_M] | position limit | null |
@@ -33,6 +34,19 @@ Detectors, per actuator (0 front, 1 rear), in the order they are evaluated:
 | |x_ref - x| > L_FOLLOW_M | following error | fade |
 | max(p_A, p_B) > L_P_MAX_PA | pressure limit | fade |
 | |u| >= L_U_SAT_V continuously for L_SAT_MAX_S | command saturation | fade |
+| band power of u not explained by the reference, sustained for L_OSC_HOLD_S | oscillation (limit cycle) | fade |
+
+Oscillation (limit-cycle) detector: a bank of OSC_N_BANDS band-pass filters (RBJ biquads, 0 dB
+peak, Q = OSC_Q, centres OSC_BANDS_HZ, 9-150 Hz in steps of x1.5) runs on each actuator's valve
+command u and on the reference velocity scaled to volts, u_r = L_OSC_KFF_V_S_M * v_r (the command
+a velocity feed-forward would need for it). Each band's mean square is an exponential average
+over `make_limits`' oscillation_tau_s (weight L_OSC_W per tick). A band is "unexplained" when
+its rms command exceeds L_OSC_FLOOR_V AND L_OSC_RATIO times the reference's rms in the same band: power at a frequency the reference does
+not contain. Any unexplained band on an actuator, without a break, for L_OSC_HOLD_S latches
+TRIP_OSCILLATION (fade; the run ends `unstable`), with the band's rms command as the value and
+its centre frequency in `S_OSC_HZ`. Latency bound: an oscillation whose band rms is at least
+twice the floor trips within L_OSC_HOLD_S + OSC_LATENCY_SLACK_S of its onset (power averaging
+and filter ring-up; tests/rig_worker/safety/test_oscillation.py). L_OSC_FLOOR_V <= 0 disables it.
 
 Software limits never replace the rig's hardware interlocks, pressure relief and e-stop.
 """
@@ -43,6 +57,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from roadlab_core.loop_rate import LOOP_RATE_HZ
 
 # ---- trip codes (0 = no trip) ---------------------------------------------------------------
 TRIP_NONE = 0
@@ -58,6 +74,8 @@ TRIP_STOP_SIGNAL = 9
 TRIP_LINK_WATCHDOG = 10
 TRIP_LEASE_LOST = 11  # the worker lost its lease on the run: stop driving (fade), upload nothing
 TRIP_COMMAND_INVALID = 12  # the controller produced a non-finite command
+TRIP_OSCILLATION = 13  # sustained command power at a frequency the reference does not contain
+TRIP_RIG_STATUS = 14  # a physical rig reports e-stop, interlock, its own limit or no hydraulics (value: bits)
 
 TRIP_NAMES = {
     TRIP_NONE: "none",
@@ -73,7 +91,11 @@ TRIP_NAMES = {
     TRIP_LINK_WATCHDOG: "link_watchdog",
     TRIP_LEASE_LOST: "lease_lost",
     TRIP_COMMAND_INVALID: "command_invalid",
+    TRIP_OSCILLATION: "oscillation",
+    TRIP_RIG_STATUS: "rig_status",
 }
+# trips that mean the closed loop itself is unstable: the run ends "unstable", not "tripped"
+UNSTABLE_TRIPS = frozenset({TRIP_OSCILLATION})
 
 # codes whose reaction is a fade (all others null the valve)
 FADE_TRIPS = frozenset(
@@ -84,6 +106,7 @@ FADE_TRIPS = frozenset(
         TRIP_OPERATOR_ABORT,
         TRIP_STOP_SIGNAL,
         TRIP_LEASE_LOST,
+        TRIP_OSCILLATION,
     }
 )
 # codes that may be put in state[S_REQUEST] from outside the loop
@@ -118,7 +141,18 @@ L_STROKE_M = 9  # stroke [m]
 L_P_SENSOR_MAX_PA = 10  # pressure transducer full scale; readings outside [-5 %, 105 %] FS are insane [Pa]
 L_STUCK_V_M_S = 11  # the reference "moves" when its mean speed over L_STUCK_S is >= this [m/s]
 L_LINK_TIMEOUT_S = 12  # link watchdog: no fresh frame for this long trips (<= 0 disables) [s]
-L_SIZE = 13
+L_OSC_FLOOR_V = 13  # oscillation: band rms command counted as oscillating above this (<= 0 disables) [V]
+L_OSC_RATIO = 14  # ... and above this multiple of the reference's rms in the same band [1]
+L_OSC_HOLD_S = 15  # ... for this long without a break [s]
+L_OSC_KFF_V_S_M = 16  # reference velocity -> command scale (~ u_max / v_max of the rig) [V s/m]
+L_OSC_W = 17  # per-tick weight of the band powers' exponential average, 1 - exp(-dt / tau) [1]
+OSC_N_BANDS = 8
+L_OSC_BAND_HZ = 18  # OSC_N_BANDS band centres [Hz]
+L_OSC_COEF = L_OSC_BAND_HZ + OSC_N_BANDS  # OSC_N_BANDS x 5 biquad coefficients b0, b1, b2, a1, a2
+OSC_BANDS_HZ = tuple(9.0 * 1.5**j for j in range(OSC_N_BANDS))  # 9 ... 154 Hz
+OSC_Q = 2.5  # band-pass quality: -3 dB edges at about +/-20 %, neighbours meet there
+OSC_LATENCY_SLACK_S = 0.1  # detection latency beyond L_OSC_HOLD_S, band rms >= 2 x floor [s]
+L_SIZE = L_OSC_COEF + 5 * OSC_N_BANDS
 
 # ---- state vector -------------------------------------------------------------------------------
 S_MODE = 0
@@ -140,7 +174,11 @@ S_ESC_VALUE = 18
 S_ESC_CHANNEL = 19
 S_STUCK_TRAVEL = 20  # 2 entries: reference path length since the reading last changed [m]
 S_LAST_REF_X = 22  # 2 entries: last reference position [m]
-S_SIZE = 24
+S_OSC_T0 = 24  # 2 entries: start of the current unexplained-oscillation spell per actuator [s], -1 if none
+S_OSC_HZ = 26  # centre frequency of the band that tripped the oscillation detector [Hz]
+S_OSC_BANDS = 27  # per actuator, per band: 6 entries (u filter z1, z2, ref filter z1, z2, u power, ref power)
+OSC_BAND_STATE = 6
+S_SIZE = S_OSC_BANDS + 2 * OSC_N_BANDS * OSC_BAND_STATE
 
 T_EPS_S = 1e-9  # durations are compared with this slack: tick times carry rounding error [s]
 PRESSURE_SENSOR_LOW_FRACTION = -0.05  # readings below -5 % of full scale are insane
@@ -158,7 +196,20 @@ def new_state() -> np.ndarray:
     state[S_LAST_X : S_LAST_X + 2] = np.nan
     state[S_LAST_REF_X : S_LAST_REF_X + 2] = np.nan
     state[S_LINK_T] = -1.0
+    state[S_OSC_T0 : S_OSC_T0 + 2] = -1.0
+    state[S_OSC_HZ] = np.nan
     return state
+
+
+def oscillation_coefficients(dt_s: float) -> np.ndarray:
+    """(OSC_N_BANDS, 5) b0, b1, b2, a1, a2 of the detector's band-pass biquads at loop period dt_s."""
+    out = np.zeros((OSC_N_BANDS, 5))
+    for j, f in enumerate(OSC_BANDS_HZ):
+        w0 = 2.0 * math.pi * min(f * dt_s, 0.45)
+        alpha = math.sin(w0) / (2.0 * OSC_Q)
+        a0 = 1.0 + alpha
+        out[j] = (alpha / a0, 0.0, -alpha / a0, -2.0 * math.cos(w0) / a0, (1.0 - alpha) / a0)
+    return out
 
 
 def make_limits(
@@ -175,6 +226,12 @@ def make_limits(
     pressure_sensor_max_pa: float = 250e5,
     stuck_velocity_m_s: float = 0.002,
     link_timeout_s: float = 0.0,
+    oscillation_floor_v: float = 0.5,
+    oscillation_ratio: float = 4.0,
+    oscillation_hold_s: float = 0.25,
+    oscillation_kff_v_s_m: float = 30.0,
+    oscillation_tau_s: float = 0.1,
+    dt_s: float = 1.0 / LOOP_RATE_HZ,
 ) -> np.ndarray:
     """Build the limits vector (L_SIZE,); raises ValueError with the reason on nonsense values.
 
@@ -182,6 +239,10 @@ def make_limits(
     saturated from 9.9 V, 0.25 s of continuous saturation allowed, 0.5 s fade, stuck after
     0.2 s of bit-identical position while the reference travelled at least 0.4 mm (2 mm/s on
     average; with 1 um sensor resolution a live sensor changes hundreds of counts).
+    Oscillation detector: 0.5 V band rms not explained by the reference (4 x its band rms, the
+    reference velocity at 30 V s/m: 10 V over the 0.35 m/s a D661 moves the 80/56 cylinder at)
+    for 0.25 s trips; power averaged over 0.1 s; `oscillation_floor_v` 0 disables; dt_s is the
+    loop period the band filters are designed for.
     """
     positive = {
         "stroke_m": stroke_m,
@@ -193,6 +254,11 @@ def make_limits(
         "stuck_s": stuck_s,
         "pressure_sensor_max_pa": pressure_sensor_max_pa,
         "stuck_velocity_m_s": stuck_velocity_m_s,
+        "oscillation_ratio": oscillation_ratio,
+        "oscillation_hold_s": oscillation_hold_s,
+        "oscillation_kff_v_s_m": oscillation_kff_v_s_m,
+        "oscillation_tau_s": oscillation_tau_s,
+        "dt_s": dt_s,
     }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0.0):
@@ -201,6 +267,7 @@ def make_limits(
         "margin_m": margin_m,
         "sensor_range_m": sensor_range_m,
         "link_timeout_s": link_timeout_s,
+        "oscillation_floor_v": oscillation_floor_v,
     }.items():
         if not (math.isfinite(value) and value >= 0.0):
             raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -220,6 +287,13 @@ def make_limits(
     lim[L_P_SENSOR_MAX_PA] = pressure_sensor_max_pa
     lim[L_STUCK_V_M_S] = stuck_velocity_m_s
     lim[L_LINK_TIMEOUT_S] = link_timeout_s
+    lim[L_OSC_FLOOR_V] = oscillation_floor_v
+    lim[L_OSC_RATIO] = oscillation_ratio
+    lim[L_OSC_HOLD_S] = oscillation_hold_s
+    lim[L_OSC_KFF_V_S_M] = oscillation_kff_v_s_m
+    lim[L_OSC_W] = 1.0 - math.exp(-dt_s / oscillation_tau_s)
+    lim[L_OSC_BAND_HZ : L_OSC_BAND_HZ + OSC_N_BANDS] = OSC_BANDS_HZ
+    lim[L_OSC_COEF : L_OSC_COEF + 5 * OSC_N_BANDS] = oscillation_coefficients(dt_s).ravel()
     return lim
 
 
@@ -360,6 +434,50 @@ def _check_tracking(
 
 
 @njit(cache=True, inline="always")
+def _check_oscillation(
+    state: np.ndarray, limits: np.ndarray, t: float, i: int, ref: np.ndarray, u: np.ndarray
+) -> None:
+    """Limit-cycle detector for actuator i: command band power the reference does not explain."""
+    floor = limits[L_OSC_FLOOR_V]
+    if floor <= 0.0 or not np.isfinite(u[i]):
+        return
+    ratio2 = limits[L_OSC_RATIO] * limits[L_OSC_RATIO]
+    floor2 = floor * floor
+    ur = limits[L_OSC_KFF_V_S_M] * ref[i, 1]
+    ui = u[i]
+    w = limits[L_OSC_W]
+    worst = 0.0
+    worst_j = -1
+    base = S_OSC_BANDS + i * OSC_N_BANDS * OSC_BAND_STATE
+    for j in range(OSC_N_BANDS):
+        c = L_OSC_COEF + 5 * j
+        b0, b2, a1, a2 = limits[c], limits[c + 2], limits[c + 3], limits[c + 4]
+        o = base + j * OSC_BAND_STATE
+        # direct form II transposed, b1 = 0 for the band-pass
+        yu = b0 * ui + state[o]
+        state[o] = state[o + 1] - a1 * yu
+        state[o + 1] = b2 * ui - a2 * yu
+        yr = b0 * ur + state[o + 2]
+        state[o + 2] = state[o + 3] - a1 * yr
+        state[o + 3] = b2 * ur - a2 * yr
+        state[o + 4] += w * (yu * yu - state[o + 4])
+        state[o + 5] += w * (yr * yr - state[o + 5])
+        pu = state[o + 4]
+        if pu > floor2 and pu > ratio2 * state[o + 5] and pu > worst:
+            worst = pu
+            worst_j = j
+    if worst_j < 0:
+        state[S_OSC_T0 + i] = -1.0
+        return
+    if state[S_OSC_T0 + i] < 0.0:
+        state[S_OSC_T0 + i] = t
+    elif t - state[S_OSC_T0 + i] >= limits[L_OSC_HOLD_S] - T_EPS_S:
+        if state[S_TRIP_CODE] == TRIP_NONE:
+            state[S_OSC_HZ] = limits[L_OSC_BAND_HZ + worst_j]
+        _latch(state, TRIP_OSCILLATION, i, t, math.sqrt(worst), True, CH_COMMAND)
+
+
+@njit(cache=True, inline="always")
 def check_and_limit(
     state: np.ndarray, limits: np.ndarray, t: float, ref: np.ndarray, meas: np.ndarray, u: np.ndarray
 ) -> int:
@@ -384,6 +502,8 @@ def check_and_limit(
         _check_feedback(state, limits, t, i, ref, meas)
     for i in range(2):
         _check_tracking(state, limits, t, i, ref, meas, u)
+    for i in range(2):
+        _check_oscillation(state, limits, t, i, ref, u)
     if state[S_MODE] == MODE_NULLED or state[S_MODE] == MODE_FADED:
         u[0] = 0.0
         u[1] = 0.0

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from rig_worker.link.protocol import describe_status
 from rig_worker.safety import runtime as rt
 
 ACTUATOR_NAMES = {0: "front", 1: "rear"}
@@ -51,7 +52,13 @@ def _fmt(value: float, unit: str | None) -> str:
 
 
 def _message(
-    code: int, actuator: str | None, channel: int, value: float, t_s: float, limits: np.ndarray | None
+    code: int,
+    actuator: str | None,
+    channel: int,
+    value: float,
+    t_s: float,
+    limits: np.ndarray | None,
+    frequency_hz: float | None = None,
 ) -> str:
     who = f"{actuator} actuator" if actuator else "rig"
     unit = _CHANNEL_UNITS.get(channel)
@@ -92,18 +99,34 @@ def _message(
         what = "rig link watchdog: no fresh frame" + (
             f" for {val}" if math.isfinite(value) and value > 0 else ""
         )
+    elif code == rt.TRIP_RIG_STATUS:
+        what = f"rig reports {describe_status(int(value))}" if math.isfinite(value) else "rig status fault"
     elif code == rt.TRIP_COMMAND_INVALID:
         what = f"{who} controller produced an invalid command ({val})"
+    elif code == rt.TRIP_OSCILLATION:
+        hz = f" near {frequency_hz:.0f} Hz" if frequency_hz is not None else ""
+        what = f"{who} oscillates (limit cycle){hz}: valve command band rms {val} that the reference does not explain"
+        if lim is not None:
+            what += (
+                f" (> {lim[rt.L_OSC_FLOOR_V]:.3g} V and {lim[rt.L_OSC_RATIO]:.3g} x the reference's, "
+                f"for {lim[rt.L_OSC_HOLD_S]:.3g} s)"
+            )
     else:
         what = f"trip code {code}"
     return f"{what} at t = {t_s:.3f} s; {_REACTION[code in rt.FADE_TRIPS]}"
 
 
 def _record(
-    code: int, actuator_idx: int, t_s: float, value: float, channel: int, limits: np.ndarray | None
+    code: int,
+    actuator_idx: int,
+    t_s: float,
+    value: float,
+    channel: int,
+    limits: np.ndarray | None,
+    frequency_hz: float | None = None,
 ) -> dict[str, Any]:
     actuator = ACTUATOR_NAMES.get(actuator_idx)
-    return {
+    record = {
         "code": code,
         "name": rt.TRIP_NAMES.get(code, f"code_{code}"),
         "actuator": actuator_idx if actuator_idx in ACTUATOR_NAMES else None,
@@ -113,8 +136,11 @@ def _record(
         "unit": _CHANNEL_UNITS.get(channel),
         "channel": _CHANNEL_NAMES.get(channel),
         "reaction": "fade" if code in rt.FADE_TRIPS else "null",
-        "message": _message(code, actuator, channel, value, t_s, limits),
+        "message": _message(code, actuator, channel, value, t_s, limits, frequency_hz),
     }
+    if code == rt.TRIP_OSCILLATION:
+        record["frequency_hz"] = frequency_hz
+    return record
 
 
 def trip_record(state: np.ndarray, limits: np.ndarray | None = None) -> dict[str, Any] | None:
@@ -122,7 +148,8 @@ def trip_record(state: np.ndarray, limits: np.ndarray | None = None) -> dict[str
 
     Keys: code, name (runtime.TRIP_NAMES), actuator (0 front, 1 rear, None: not actuator
     specific), actuator_name ("front"/"rear"/None), t_s [s], value (SI, None if not finite),
-    unit, channel, reaction ("fade"/"null"), message (one plain sentence for the operator).
+    unit, channel, reaction ("fade"/"null"), message (one plain sentence for the operator);
+    an oscillation trip also has frequency_hz (centre of the band that tripped).
 
     `limits` (optional) lets the message quote the threshold that was crossed.
     """
@@ -136,7 +163,13 @@ def trip_record(state: np.ndarray, limits: np.ndarray | None = None) -> dict[str
         float(state[rt.S_TRIP_VALUE]),
         int(state[rt.S_TRIP_CHANNEL]),
         limits,
+        _oscillation_hz(state),
     )
+
+
+def _oscillation_hz(state: np.ndarray) -> float | None:
+    hz = float(state[rt.S_OSC_HZ]) if state.size > rt.S_OSC_HZ else math.nan
+    return hz if math.isfinite(hz) else None
 
 
 def trip_records(state: np.ndarray, limits: np.ndarray | None = None) -> list[dict[str, Any]]:

@@ -25,8 +25,18 @@ from numba.extending import intrinsic
 
 from rig_worker.controllers.layout import CS_THETA, CS_U_PREV
 from rig_worker.controllers.step import controller_step
-from rig_worker.plant.model import Y_SIZE, Y_X, _rk4_tick, plant_constants
-from rig_worker.plant.params import P_DELAY
+from rig_worker.plant.model import (
+    Y_SIZE,
+    Y_TH,
+    Y_X,
+    Y_ZS,
+    Y_ZU0,
+    Y_ZU1,
+    _plant_tick,
+    _push_history,
+    plant_constants,
+)
+from rig_worker.plant.params import P_DELAY, P_XLAT
 from rig_worker.plant.sensors import _measure, _output, _pressure_alpha
 from rig_worker.safety.runtime import (
     MODE_FADED,
@@ -39,6 +49,10 @@ from rig_worker.safety.runtime import (
 STATUS_RUNNING = 0  # all requested ticks done, the run can go on
 STATUS_ENDED = 1  # the supervisor ended the run (trip nulled the valves or the fade finished)
 STATUS_UNSTABLE = 2  # non-finite controller command or plant state: the simulation cannot go on
+
+# the bike's velocity states recorded per tick (front / rear unsprung, sprung heave, pitch rate)
+RESP_STATES = (Y_ZU0 + 4, Y_ZU1 + 4, Y_ZS + 4, Y_TH + 4)
+RESP_SIZE = len(RESP_STATES)
 
 
 @intrinsic
@@ -82,14 +96,17 @@ def _closed_loop_kernel(
     rec_u: np.ndarray,
     rec_theta: np.ndarray,
     rec_x_true: np.ndarray,
+    rec_resp: np.ndarray,
 ) -> tuple[int, int]:
     """Run ticks k0 .. k0 + n_ticks - 1 of the run.
 
     t_s (N,), reference (N, 2, 4); noise (n_ticks, 6) standard normals of THIS chunk; y (Y_SIZE,), pfilt (2, 2),
-    udelay (D + 1, 2) pending outputs (row 0 is applied now) are plant-side state, updated in
-    place. rec_* (N, ...) are written at rows k0.. : rec_ref (N, 2, 3) x, v, a after shaping,
+    udelay (IO_ROWS, 2) the plant-side I/O state (rig_worker.plant.model.IO_*: the delay line of
+    pending outputs, row 0 applied now, the valve's input stage, the position sensor's history)
+    are plant-side state, updated in place. rec_* (N, ...) are written at rows k0.. : rec_ref (N, 2, 3) x, v, a after shaping,
     rec_meas (N, 2, 3) what the controller saw, rec_u (N, 2) command sent, rec_theta (N, 2, 3),
-    rec_x_true (N, 2) true piston positions at the tick.
+    rec_x_true (N, 2) true piston positions at the tick, rec_resp (N, RESP_SIZE) the bike's velocity
+    states at the end of the tick (RESP_STATES; the session differentiates them into accelerations).
     Returns (ticks done, status).
     """
     # per-tick scratch, owned here while _tick_loop runs
@@ -101,7 +118,7 @@ def _closed_loop_kernel(
     ytmp = np.zeros(Y_SIZE)
     return _tick_loop(
         k0, n_ticks, dt, n_sub, t_s, reference, noise, y, pfilt, udelay, plant, kind, cparams, cstate, sup_state,
-        limits, hold_m, rec_ref, rec_meas, rec_u, rec_theta, rec_x_true, ref, meas, u, applied, k, ytmp,
+        limits, hold_m, rec_ref, rec_meas, rec_u, rec_theta, rec_x_true, rec_resp, ref, meas, u, applied, k, ytmp,
     )  # fmt: skip
 
 
@@ -129,6 +146,7 @@ def _tick_loop(
     rec_u: np.ndarray,
     rec_theta: np.ndarray,
     rec_x_true: np.ndarray,
+    rec_resp: np.ndarray,
     ref: np.ndarray,
     meas: np.ndarray,
     u: np.ndarray,
@@ -146,10 +164,12 @@ def _tick_loop(
     delay = int(plant[P_DELAY])
     alpha = _pressure_alpha(plant, dt)
     c = plant_constants(plant)
+    latency_ticks = plant[P_XLAT] / dt  # the position reading's age [ticks]
+    udelay = _borrowed(udelay)
     for n in range(n_ticks):
         kk = k0 + n
         t = t_s[kk]
-        _measure(y, plant, alpha, pfilt, noise[n], meas)
+        _measure(y, udelay, latency_ticks, dt, plant, alpha, pfilt, noise[n], meas)
         for i in range(2):
             for j in range(4):
                 ref[i, j] = reference[kk, i, j]
@@ -179,7 +199,11 @@ def _tick_loop(
                 udelay[d, i] = udelay[d + 1, i]
         if unstable:
             return n + 1, STATUS_UNSTABLE
-        _rk4_tick(y, applied, c, dt, n_sub, k, ytmp)
+        _plant_tick(y, applied, t, udelay, c, dt, n_sub, k, ytmp)
+        for j in range(RESP_SIZE):
+            rec_resp[kk, j] = y[RESP_STATES[j]]
+        if latency_ticks > 0.0:
+            _push_history(y, udelay)
         for j in range(Y_SIZE):
             if not np.isfinite(y[j]):
                 return n + 1, STATUS_UNSTABLE

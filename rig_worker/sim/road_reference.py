@@ -1,7 +1,7 @@
 """Rig references for simulation studies: ISO 8608 roads and harmonic fits, shaped by the server's reference code.
 
 Both build a front source and a rear source delayed by wheelbase / speed (or a given delay),
-and hand them to `server.signal.reference.shape_reference` (mid-stroke placement, C^3 fades,
+and hand them to `roadlab_core.signal.reference.shape_reference` (mid-stroke placement, C^3 fades,
 stroke / velocity / acceleration limits) with a target peak excursion, scaled down further
 to the rig's velocity and acceleration limits where needed. Used by the controller tuning and
 `benchmarks/control.py`.
@@ -13,18 +13,17 @@ from typing import Any
 
 import numpy as np
 
-from server.signal.envelope import RigEnvelope
-from server.signal.reference import (
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.signal.envelope import RigEnvelope
+from roadlab_core.signal.reference import (
     ReferenceSamples,
     ShapingOptions,
     channel_pair,
     delayed_pair,
     shape_reference,
 )
-from server.signal.road_profile import iso8608_profile
-from server.signal.sampled_displacement import SampledDisplacement
-
-LOOP_RATE_HZ = 1000.0
+from roadlab_core.signal.road_profile import iso8608_profile
+from roadlab_core.signal.sampled_displacement import SampledDisplacement
 
 
 def _options(target_peak_m: float, fade_s: float) -> ShapingOptions:

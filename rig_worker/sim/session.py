@@ -17,24 +17,46 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rig_worker.controllers.backstepping import law_parameters
+from rig_worker.controllers.datasheet import RigDatasheet
 from rig_worker.controllers.layout import KIND_BACKSTEPPING
 from rig_worker.controllers.spec import ControllerSpec
-from rig_worker.plant.model import Y_SIZE, equilibrium_state
-from rig_worker.plant.params import MAX_DELAY_TICKS, PlantParams
+from rig_worker.plant.model import (
+    IO_HIST_N,
+    IO_ROWS,
+    IO_XHIST,
+    Y_SIZE,
+    Y_X,
+    _latent_position,
+    equilibrium_state,
+)
+from rig_worker.plant.params import P_XLAT, PlantParams
 from rig_worker.plant.sensors import N_NOISE
 from rig_worker.safety import runtime as rt
 from rig_worker.safety.trips import trip_records
-from rig_worker.sim.kernel import STATUS_ENDED, STATUS_RUNNING, STATUS_UNSTABLE, _closed_loop_kernel
-from server.signal.run_recording import RunRecording
+from rig_worker.sim.design import datasheet_for, true_over_design
+from rig_worker.sim.kernel import (
+    RESP_SIZE,
+    RESP_STATES,
+    STATUS_ENDED,
+    STATUS_RUNNING,
+    STATUS_UNSTABLE,
+    _closed_loop_kernel,
+)
+from roadlab_core.wire.run_recording import RunRecording
 
 DEFAULT_SUBSTEPS = 4  # RK4 sub-steps per 1 ms tick (100 us ... 250 us: see docs/simulation.md)
 DEFAULT_MARGIN_M = 2.5e-3  # software position limits this far inside the stroke
 DEFAULT_FOLLOWING_ERROR_M = 0.02
 DEFAULT_PRESSURE_MAX_PA = 240e5
 
+# response channels of the simulated rig (the bike's accelerometers), in RESP_STATES order:
+# axles = unsprung masses, body = sprung mass at its centre of gravity (vertical) and its pitch
+RESPONSE_NAMES = ("axle_front_acc", "axle_rear_acc", "body_acc", "body_pitch_acc")
+RESPONSE_UNITS = ("m/s^2", "m/s^2", "m/s^2", "rad/s^2")
+
 
 class ReferenceLike(Protocol):
-    """What the loop needs of a reference (server.signal.reference.ReferenceSamples has it)."""
+    """What the loop needs of a reference (roadlab_core.signal.reference.ReferenceSamples has it)."""
 
     t_s: NDArray[np.float64]  # (N,) s, uniform spacing = loop period
     x_m: NDArray[np.float64]  # (N, 2) m, actuator coordinate
@@ -43,9 +65,10 @@ class ReferenceLike(Protocol):
     j_m_s3: NDArray[np.float64]
 
 
-def default_limits(plant: PlantParams) -> NDArray[np.float64]:
+def default_limits(plant: PlantParams, dt_s: float = 1e-3) -> NDArray[np.float64]:
     """Supervisor limits for the simulated rig (safety.runtime.make_limits with sim defaults)."""
     return rt.make_limits(
+        dt_s=dt_s,
         stroke_m=plant.stroke_m,
         margin_m=DEFAULT_MARGIN_M,
         following_error_m=DEFAULT_FOLLOWING_ERROR_M,
@@ -69,7 +92,8 @@ class SimulationResult:
 
     recording : the channels as uploaded by a worker (measured x, pressures, commands, theta)
     x_true_m : (N, 2) true piston positions (simulation only)
-    status : "completed", "tripped" (supervisor ended it; see trips) or "unstable"
+    status : "completed", "tripped" (supervisor ended it; see trips) or "unstable" (non-finite
+        state, or the supervisor's oscillation detector found a limit cycle: trips says which)
     reason : one sentence when not completed
     ticks_done, ticks_planned : loop ticks run / in the reference
     wall_s : wall time of the loop (excluding compilation when warm)
@@ -89,6 +113,7 @@ class SimulationResult:
     controller: ControllerSpec
     plant: PlantParams
     law_theta_final: NDArray[np.float64] = field(default_factory=lambda: np.ones((2, 3)))
+    datasheet: RigDatasheet | None = None  # the design model the controller was built from
 
     @property
     def simulated_s(self) -> float:
@@ -104,7 +129,9 @@ class SimulatedRigSession:
     """A resumable closed loop on the simulated rig.
 
     reference : ReferenceLike, sampled at the loop rate (uniform t_s), positions inside the stroke
-    plant : the TRUE rig; the controller is built from `plant.nominal()`
+    plant : the TRUE rig (the simulator's); the controller never sees it
+    datasheet : the design model the controller is built from, default `datasheet_for(plant)`
+        (what a lab knows of that rig: catalogue valve and oil, drawn geometry, weighed masses)
     controller : ControllerSpec
     limits : supervisor limits (L_SIZE,), default `default_limits(plant)`
     seed : seed of the sensor noise
@@ -122,6 +149,7 @@ class SimulatedRigSession:
         seed: int = 0,
         n_sub: int = DEFAULT_SUBSTEPS,
         hold_m: tuple[float, float] | None = None,
+        datasheet: RigDatasheet | None = None,
     ) -> None:
         t = np.ascontiguousarray(reference.t_s, dtype=float)
         per_tick = np.stack(
@@ -149,15 +177,18 @@ class SimulatedRigSession:
         self.n_sub = int(n_sub)
         self.plant = plant
         self.controller = controller
-        self.limits = default_limits(plant) if limits is None else np.asarray(limits, dtype=float)
+        self.limits = default_limits(plant, dt) if limits is None else np.asarray(limits, dtype=float)
         self._p = plant.to_array()
-        self._kind, self._cparams, self._cstate = controller.build(plant, dt)
+        self.datasheet = datasheet_for(plant) if datasheet is None else datasheet
+        self._kind, self._cparams, self._cstate = controller.build(self.datasheet, dt)
         self.supervisor = rt.new_state()
         x0 = (float(x[0, 0]), float(x[0, 1]))
         self.hold_m = np.array(x0 if hold_m is None else hold_m, dtype=float)
         self._y = equilibrium_state(plant, x0)
         self._pfilt = np.array([[self._y[6 * i + 2], self._y[6 * i + 3]] for i in range(2)])
-        self._udelay = np.zeros((MAX_DELAY_TICKS + 1, 2))
+        self._udelay = np.zeros((IO_ROWS, 2))  # plant-side I/O state (model.IO_*)
+        for i in range(2):  # the position sensor's history: at rest where the run starts
+            self._udelay[IO_XHIST : IO_XHIST + IO_HIST_N, i] = self._y[6 * i]
         self._rng = np.random.default_rng(seed)
         n = t.size
         self._rec_ref = np.zeros((n, 2, 3))
@@ -165,6 +196,8 @@ class SimulatedRigSession:
         self._rec_u = np.zeros((n, 2))
         self._rec_theta = np.zeros((n, 2, 3))
         self._rec_x_true = np.zeros((n, 2))
+        self._rec_resp = np.zeros((n, RESP_SIZE))
+        self._resp_initial = self._y[list(RESP_STATES)].copy()  # velocities before the first tick
         self.ticks_done = 0
         self._status = STATUS_RUNNING
         self.wall_s = 0.0
@@ -175,6 +208,7 @@ class SimulatedRigSession:
             start, n, self.dt_s, self.n_sub, self.t_s, self.reference, noise, self._y, self._pfilt,
             self._udelay, self._p, self._kind, self._cparams, self._cstate, self.supervisor, self.limits,
             self.hold_m, self._rec_ref, self._rec_meas, self._rec_u, self._rec_theta, self._rec_x_true,
+            self._rec_resp,
         )  # fmt: skip
         return int(done), int(status)
 
@@ -191,7 +225,7 @@ class SimulatedRigSession:
 
     @property
     def status(self) -> str:
-        if self._status == STATUS_UNSTABLE:
+        if self._status == STATUS_UNSTABLE or int(self.supervisor[rt.S_TRIP_CODE]) in rt.UNSTABLE_TRIPS:
             return "unstable"
         if self._status == STATUS_ENDED or self.supervisor[rt.S_TRIP_CODE] != rt.TRIP_NONE:
             return "tripped"
@@ -201,6 +235,14 @@ class SimulatedRigSession:
     def state_vector(self) -> NDArray[np.float64]:
         """Copy of the plant state (Y_SIZE,) (see rig_worker.plant.model)."""
         return self._y.copy()
+
+    def sensed_position(self, i: int) -> float:
+        """Actuator i's piston position as its position sensor samples it next tick, before noise and
+        quantisation [m]: the state's x, or the x of `position_latency_s` ago when the rig has latency."""
+        latency_ticks = self._p[P_XLAT] / self.dt_s
+        if latency_ticks > 0.0:
+            return float(_latent_position(self._udelay, i, latency_ticks, self.dt_s))
+        return float(self._y[6 * i + Y_X])
 
     def advance(self, n_ticks: int) -> SimulationChunk:
         """Run up to n_ticks more loop ticks (fewer at the end or when the run ends)."""
@@ -222,7 +264,7 @@ class SimulatedRigSession:
         sl = slice(start_tick, self.ticks_done)
         names = self.controller.theta_names
         theta = self._rec_theta[sl, :, : len(names)]
-        true = self.plant.true_over_nominal()[: len(names)]
+        true = true_over_design(self.plant, self.datasheet)[: len(names)]
         return RunRecording(
             t_s=self.t_s[sl].copy(),
             ref_x_m=self._rec_ref[sl, :, 0].copy(),
@@ -235,7 +277,26 @@ class SimulatedRigSession:
             theta=theta.copy(),
             theta_names=names,
             theta_true=np.tile(true, (2, 1)) if names else np.zeros((2, 0)),
+            **self.response(start_tick),
         )
+
+    def response(self, start_tick: int = 0) -> dict[str, Any]:
+        """The bike's accelerations over ticks [start_tick, ticks_done) as RunRecording fields.
+
+        Each tick's value is the mean acceleration over that tick, (v_end - v_start) / dt, from
+        the velocity states the loop recorded (exact for the integrated motion, no filtering).
+        Empty without the bike (no channels).
+        """
+        if not self.plant.with_bike:
+            return {}
+        start = min(max(start_tick, 0), self.ticks_done)
+        before = self._resp_initial if start == 0 else self._rec_resp[start - 1]
+        vel = np.vstack([before[None, :], self._rec_resp[start : self.ticks_done]])
+        return {
+            "response": np.diff(vel, axis=0) / self.dt_s,
+            "response_names": RESPONSE_NAMES,
+            "response_units": RESPONSE_UNITS,
+        }
 
     def x_true(self) -> NDArray[np.float64]:
         return self._rec_x_true[: self.ticks_done].copy()
@@ -263,6 +324,7 @@ class SimulatedRigSession:
             controller=self.controller,
             plant=self.plant,
             law_theta_final=self.law_theta(),
+            datasheet=self.datasheet,
         )
 
     def law_theta(self) -> NDArray[np.float64]:
@@ -282,9 +344,12 @@ def simulate(
     seed: int = 0,
     n_sub: int = DEFAULT_SUBSTEPS,
     chunk_ticks: int = 100_000,
+    datasheet: RigDatasheet | None = None,
 ) -> SimulationResult:
     """Run the whole reference in closed loop on the simulated rig (see SimulatedRigSession)."""
-    session = SimulatedRigSession(reference_samples, plant_params, controller, limits, seed=seed, n_sub=n_sub)
+    session = SimulatedRigSession(
+        reference_samples, plant_params, controller, limits, seed=seed, n_sub=n_sub, datasheet=datasheet
+    )
     while not session.finished:
         session.advance(chunk_ticks)
     return session.result()

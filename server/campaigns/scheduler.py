@@ -3,71 +3,40 @@
 A campaign keeps at most one run in flight (queued, claimed or running), so blocks and their
 repetitions execute strictly in order on its rig; a completed run materialises the next one.
 Only completed runs count towards a block: after a failure and a resume, the repetition that
-failed is run again.
+failed is run again. Runs tell the campaign of a terminal run through `on_run_terminal`,
+registered with `server.runs.service.on_terminal` at app start (`install`).
 """
 
 from __future__ import annotations
 
-from collections import Counter
 from datetime import datetime
+from typing import TYPE_CHECKING
 
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from server.campaigns.models import Campaign, CampaignBlock
+from server.campaigns import repository
+from server.campaigns.models import Campaign
+from server.rigs import service as rigs
 from server.rigs.schemas import RigLimitOverrides
-from server.runs.models import ACTIVE_STATES, Run
+from server.runs import service as runs
 from server.runs.schemas import ControllerSpec
 
-
-def blocks_of(session: Session, campaign_id: int) -> list[CampaignBlock]:
-    return list(
-        session.execute(
-            select(CampaignBlock)
-            .where(CampaignBlock.campaign_id == campaign_id)
-            .order_by(CampaignBlock.position)
-        ).scalars()
-    )
-
-
-def completed_per_block(session: Session, campaign_id: int) -> Counter[int]:
-    rows = session.execute(
-        select(Run.block_id, func.count())
-        .where(Run.campaign_id == campaign_id, Run.state == "completed")
-        .group_by(Run.block_id)
-    ).all()
-    return Counter({int(block_id): int(n) for block_id, n in rows if block_id is not None})
-
-
-def pending_run(session: Session, campaign_id: int) -> Run | None:
-    return (
-        session.execute(
-            select(Run)
-            .where(Run.campaign_id == campaign_id, Run.state.in_(("queued", *ACTIVE_STATES)))
-            .order_by(Run.id)
-            .limit(1)
-        )
-        .scalars()
-        .first()
-    )
+if TYPE_CHECKING:
+    from server.runs.models import Run
 
 
 def advance(session: Session, campaign: Campaign, now: datetime) -> Run | None:
     """Materialise the campaign's next run if it is active and has none pending; the new run."""
-    from server.rigs.service import get_rig
-    from server.runs.reference_source import load_reference
-    from server.runs.service import new_run
-
-    if campaign.state != "active" or pending_run(session, campaign.id) is not None:
+    if campaign.state != "active" or runs.pending_run_of_campaign(session, campaign.id) is not None:
         return None
-    done = completed_per_block(session, campaign.id)
-    for block in blocks_of(session, campaign.id):
+    done = runs.completed_per_block(session, campaign.id)
+    for block in repository.blocks_of(session, campaign.id):
         if done[block.id] < block.repetitions:
             not_before = campaign.start_at if campaign.start_at and campaign.start_at > now else None
-            return new_run(
+            return runs.new_run(
                 session,
-                rig=get_rig(session, campaign.rig_id),
-                reference=load_reference(session, block.reference_id),
+                rig=rigs.get_rig(session, campaign.rig_id),
+                reference=runs.load_reference(session, block.reference_id),
                 controller=ControllerSpec(kind=block.controller_kind, gains=block.gains),  # type: ignore[arg-type]
                 overrides=RigLimitOverrides(**block.limit_overrides),
                 priority=campaign.priority,
@@ -75,6 +44,7 @@ def advance(session: Session, campaign: Campaign, now: datetime) -> Run | None:
                 campaign_id=campaign.id,
                 block_id=block.id,
                 repetition=done[block.id] + 1,
+                created_by=f"campaign {campaign.id}",
             )
     campaign.state = "completed"
     campaign.finished_at = now
@@ -90,14 +60,14 @@ def pause(campaign: Campaign, reason: str, now: datetime) -> None:
 
 def on_run_terminal(session: Session, run: Run, retry: Run | None, now: datetime) -> None:
     """Called once per run reaching a terminal state (with the retry the policy created, if any)."""
-    from server.runs.lifecycle import transition
-
-    campaign = session.get(Campaign, run.campaign_id, populate_existing=True)
+    if run.campaign_id is None:
+        return
+    campaign = repository.get_fresh(session, run.campaign_id)
     if campaign is None:
         return
     if campaign.state == "cancelled":
         if retry is not None:
-            transition(retry, "aborted", now, "campaign cancelled")
+            runs.abort_queued(retry, now, "campaign cancelled")
         return
     if run.state == "completed":
         advance(session, campaign, now)
@@ -116,5 +86,10 @@ def on_run_terminal(session: Session, run: Run, retry: Run | None, now: datetime
 
 
 def _position(session: Session, run: Run) -> int | None:
-    block = session.get(CampaignBlock, run.block_id) if run.block_id is not None else None
+    block = repository.block(session, run.block_id) if run.block_id is not None else None
     return None if block is None else block.position + 1
+
+
+def install() -> None:
+    """Have runs call `on_run_terminal` (app start; registering again replaces it)."""
+    runs.on_terminal("campaigns", on_run_terminal)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -10,6 +10,10 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from server.ids import BodyId, Text
 from server.rigs.schemas import RigLimitOverrides
 from server.runs.schemas import ControllerSpec
+
+# Accepted campaign start times (UTC); the scheduler adds durations to them without overflowing.
+START_AT_MIN = datetime(2000, 1, 1, tzinfo=UTC)
+START_AT_MAX = datetime(9000, 1, 1, tzinfo=UTC)
 
 CampaignState = Literal["active", "paused", "completed", "cancelled"]
 
@@ -48,9 +52,20 @@ class CampaignCreate(BaseModel):
     @field_validator("start_at")
     @classmethod
     def _aware(cls, v: datetime | None) -> datetime | None:
-        if v is not None and v.tzinfo is None:
+        if v is None:
+            return v
+        if v.tzinfo is None:
             raise ValueError("start_at must carry a timezone (UTC ISO 8601, e.g. 2026-01-01T22:00:00Z)")
-        return v
+        try:  # 0001-01-01T00:00:00+14:00 is before year 1 in UTC: datetime cannot hold it
+            utc = v.astimezone(UTC)
+        except OverflowError:
+            utc = None
+        if utc is None or not START_AT_MIN <= utc <= START_AT_MAX:
+            # the schedule adds run durations to start_at: keep far from datetime's year 9999 end
+            raise ValueError(
+                f"start_at must be between {START_AT_MIN:%Y-%m-%d} and {START_AT_MAX:%Y-%m-%d} UTC"
+            )
+        return utc
 
 
 class BlockRead(BaseModel):

@@ -5,27 +5,26 @@ from __future__ import annotations
 import math
 from datetime import datetime, timedelta
 
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from server.campaigns import scheduler
+from roadlab_core.errors import InvalidInput
+from server.auth.principal import Principal
+from server.campaigns import repository, scheduler
 from server.campaigns.models import Campaign, CampaignBlock
 from server.campaigns.schemas import BlockRead, CampaignCreate, CampaignList, CampaignProgress, CampaignRead
 from server.db import utcnow
 from server.errors import BadInput, Conflict, NotFound
-from server.rigs.service import get_rig
-from server.runs import repository as run_repository
-from server.runs.lifecycle import transition
-from server.runs.models import ACTIVE_STATES, Run
-from server.runs.reference_source import load_reference
+from server.rigs import service as rigs
+from server.runs import service as runs
+from server.runs.models import ACTIVE_STATES
 from server.runs.schemas import ControllerSpec
-from server.runs.service import after_terminal, checked_limits
 
 UNSUCCESSFUL = ("failed", "aborted", "interrupted")
 
 
-def create_campaign(session: Session, body: CampaignCreate) -> Campaign:
-    rig = get_rig(session, body.rig_id)
+def create_campaign(session: Session, body: CampaignCreate, actor: Principal) -> Campaign:
+    rig = rigs.get_rig(session, body.rig_id)
+    runs.may_start_runs_on(actor, rig)
     now = utcnow()
     campaign = Campaign(
         name=body.name.strip(),
@@ -35,13 +34,12 @@ def create_campaign(session: Session, body: CampaignCreate) -> Campaign:
         state="active",
         created_at=now,
     )
-    session.add(campaign)
-    session.flush()
+    repository.add(session, campaign)
     for position, spec in enumerate(body.blocks):
-        reference = load_reference(session, spec.reference_id)
+        reference = runs.load_reference(session, spec.reference_id)
         try:
-            checked_limits(rig, reference, spec.limits)
-        except BadInput as exc:  # name the block in the refusal
+            runs.checked_limits(rig, reference, spec.limits)
+        except InvalidInput as exc:  # name the block in the refusal (core or server refusal)
             raise BadInput(f"block {position + 1}: {exc.detail}") from None
         repetitions = spec.repetitions
         if repetitions is None:
@@ -66,10 +64,7 @@ def create_campaign(session: Session, body: CampaignCreate) -> Campaign:
 
 
 def get_campaign(session: Session, campaign_id: int, *, for_update: bool = False) -> Campaign:
-    stmt = select(Campaign).where(Campaign.id == campaign_id).execution_options(populate_existing=True)
-    if for_update and session.get_bind().dialect.name == "postgresql":
-        stmt = stmt.with_for_update()
-    campaign = session.execute(stmt).scalar_one_or_none()
+    campaign = repository.get(session, campaign_id, for_update=for_update)
     if campaign is None:
         raise NotFound(f"campaign {campaign_id} not found")
     return campaign
@@ -77,13 +72,13 @@ def get_campaign(session: Session, campaign_id: int, *, for_update: bool = False
 
 def to_read(session: Session, campaign: Campaign, now: datetime | None = None) -> CampaignRead:
     now = now or utcnow()
-    runs = run_repository.runs_of_campaign(session, campaign.id)
-    blocks = scheduler.blocks_of(session, campaign.id)
-    current = next((r for r in runs if r.state in ("queued", *ACTIVE_STATES)), None)
+    run_rows = runs.runs_of_campaign(session, campaign.id)
+    blocks = repository.blocks_of(session, campaign.id)
+    current = next((r for r in run_rows if r.state in ("queued", *ACTIVE_STATES)), None)
     block_reads: list[BlockRead] = []
     eta_s = 0.0
     for block in blocks:
-        mine = [r for r in runs if r.block_id == block.id]
+        mine = [r for r in run_rows if r.block_id == block.id]
         completed = sum(r.state == "completed" for r in mine)
         in_flight = [r for r in mine if r.state in ACTIVE_STATES]
         remaining_runs = max(block.repetitions - completed, 0)
@@ -146,15 +141,7 @@ def to_read(session: Session, campaign: Campaign, now: datetime | None = None) -
 def list_campaigns(
     session: Session, *, state: str | None, rig_id: int | None, offset: int, limit: int
 ) -> CampaignList:
-    conditions = []
-    if state is not None:
-        conditions.append(Campaign.state == state)
-    if rig_id is not None:
-        conditions.append(Campaign.rig_id == rig_id)
-    total = session.execute(select(func.count()).select_from(Campaign).where(*conditions)).scalar_one()
-    rows = session.execute(
-        select(Campaign).where(*conditions).order_by(Campaign.id.desc()).offset(offset).limit(limit)
-    ).scalars()
+    rows, total = repository.page(session, state=state, rig_id=rig_id, offset=offset, limit=limit)
     now = utcnow()
     return CampaignList(
         items=[to_read(session, c, now) for c in rows], total=int(total), offset=offset, limit=limit
@@ -172,8 +159,9 @@ def pause_campaign(session: Session, campaign_id: int, reason: str | None) -> Ca
     return campaign
 
 
-def resume_campaign(session: Session, campaign_id: int) -> Campaign:
+def resume_campaign(session: Session, campaign_id: int, actor: Principal) -> Campaign:
     campaign = get_campaign(session, campaign_id, for_update=True)
+    runs.may_start_runs_on(actor, rigs.get_rig(session, campaign.rig_id))
     if campaign.state in ("completed", "cancelled"):
         raise Conflict(f"campaign {campaign_id} is {campaign.state}; it cannot be resumed")
     if campaign.state == "paused":
@@ -194,16 +182,39 @@ def cancel_campaign(session: Session, campaign_id: int) -> Campaign:
     campaign.state = "cancelled"
     campaign.finished_at = now
     session.flush()
-    for run in run_repository.runs_of_campaign(session, campaign.id):
+    for run in runs.runs_of_campaign(session, campaign.id):
         if run.state == "queued":
-            transition(run, "aborted", now, "campaign cancelled")
-            after_terminal(session, run, now)
-        elif run.state in ACTIVE_STATES and not run.abort_requested:
-            run.abort_requested = True
-            run.abort_requested_at = now
+            runs.abort_queued(run, now, "campaign cancelled")
+            runs.after_terminal(session, run, now)
+        elif run.state in ACTIVE_STATES:
+            runs.request_abort(run, now)
     session.flush()
     return campaign
 
 
-def campaign_runs(session: Session, campaign_id: int) -> list[Run]:
-    return list(run_repository.runs_of_campaign(session, campaign_id))
+def block_positions(session: Session, campaign_id: int) -> dict[int, int]:
+    """Block id -> position (0-based) of the campaign's blocks."""
+    return {b.id: b.position for b in repository.blocks_of(session, campaign_id)}
+
+
+# ---- the routes' use cases (each returns what the route answers) ------------------------------------
+
+
+def create(session: Session, body: CampaignCreate, actor: Principal) -> CampaignRead:
+    return to_read(session, create_campaign(session, body, actor))
+
+
+def read(session: Session, campaign_id: int) -> CampaignRead:
+    return to_read(session, get_campaign(session, campaign_id))
+
+
+def pause(session: Session, campaign_id: int, reason: str | None) -> CampaignRead:
+    return to_read(session, pause_campaign(session, campaign_id, reason))
+
+
+def resume(session: Session, campaign_id: int, actor: Principal) -> CampaignRead:
+    return to_read(session, resume_campaign(session, campaign_id, actor))
+
+
+def cancel(session: Session, campaign_id: int) -> CampaignRead:
+    return to_read(session, cancel_campaign(session, campaign_id))

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from server.cli import CliError
-from server.signal.harmonic_fit import DEFAULT_K, METHODS, HarmonicFit
-from server.signal.preprocess import DEFAULT_BAND_HZ, DEFAULT_FILTER_ORDER, Preprocessed, preprocess
-from server.signal.segmented import DEFAULT_OVERLAP_S, DEFAULT_WINDOW_S, SegmentedFit, fit_model
+from roadlab_core.cli import CliError
+from roadlab_core.signal.harmonic_fit import DEFAULT_K, METHODS, HarmonicFit
+from roadlab_core.signal.preprocess import DEFAULT_BAND_HZ, DEFAULT_FILTER_ORDER, Preprocessed, preprocess
+from roadlab_core.signal.segmented import DEFAULT_OVERLAP_S, DEFAULT_WINDOW_S, SegmentedFit, fit_model
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -79,7 +79,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from server.recordings.readers import read_recording
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
+    from server.recordings.readers import pick_channel, read_recording
 
     path: Path = args.file
     if not path.is_file():
@@ -89,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     if args.target_r2 is not None and args.method != "estimated":
         raise CliError("--target-r2 needs --method estimated")
     recording = read_recording(path, path.name, sample_rate_hz=args.sample_rate)
-    channel = _pick_channel(recording.channels, args.channel)
+    channel = pick_channel(recording.channels, args.channel)
     samples, rate_hz, resampled = _uniform(channel)
     band = (float(args.band[0]), float(args.band[1]))
     pre = preprocess(
@@ -111,21 +112,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pick_channel(channels: list[Any], name: str | None) -> Any:
-    if not channels:
-        raise CliError("the file holds no channels")
-    if name is None:
-        return channels[0]
-    for ch in channels:
-        if ch.name == name:
-            return ch
-    raise CliError(f"no channel {name!r}; the file has: {', '.join(ch.name for ch in channels)}")
-
-
 def _uniform(channel: Any) -> tuple[np.ndarray, float, bool]:
     """(samples, rate Hz, resampled?) on a uniform grid; irregular channels are interpolated at their median rate."""
     if channel.time_s is None:
         return np.asarray(channel.samples, dtype=float), float(channel.sample_rate_hz), False
+    # imported when the command runs: roadlab_core.cli imports every command module to build its parser
     from server.recordings.resample import resample_uniform
 
     samples, rate_hz, _start = resample_uniform(channel.time_s, channel.samples)

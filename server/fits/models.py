@@ -15,7 +15,7 @@ class Fit(Base):
     """A fitted model with everything needed to reproduce and judge it.
 
     start_s, end_s : fitted window, seconds from the record's first sample
-    preprocessing : the recorded steps (``server.signal.preprocess.PreprocessStep.to_dict()``)
+    preprocessing : the recorded steps (``roadlab_core.signal.preprocess.PreprocessStep.to_dict()``)
     parameters : what was asked (k, method, band_hz, segmented, window_s, overlap_s, target_r2, ...)
     model : ``HarmonicSeries.to_dict()`` or ``SegmentedHarmonicModel.to_dict()`` (acceleration, channel SI unit)
     r2, rmse, mae : Eq. 4, 2, 3 on the fitted window (rmse, mae in ``unit``)
@@ -44,3 +44,9 @@ class Fit(Base):
     quality: Mapped[dict[str, Any]] = mapped_column(JSON)
     seconds: Mapped[float] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+    @property
+    def stale(self) -> dict[str, Any] | None:
+        """Set when the channel's unit was corrected after the fit (reason, units, factor, time)."""
+        value = (self.quality or {}).get("stale")
+        return value if isinstance(value, dict) else None

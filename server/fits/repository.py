@@ -4,14 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from server.fits.models import Fit
+from server.kit import repository as kit
 
 
 def get(session: Session, fit_id: int) -> Fit | None:
-    return session.get(Fit, fit_id)
+    return kit.get(session, Fit, fit_id)
 
 
 def page(
@@ -20,17 +21,18 @@ def page(
     stmt = select(Fit).where(Fit.recording_id == recording_id)
     if channel is not None:
         stmt = stmt.where(Fit.channel_name == channel)
-    total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    rows = session.scalars(stmt.order_by(Fit.id.desc()).offset(offset).limit(limit)).all()
-    return rows, int(total)
+    return kit.page(session, stmt, order_by=Fit.id.desc(), offset=offset, limit=limit)
 
 
 def add(session: Session, fit: Fit) -> Fit:
-    session.add(fit)
-    session.flush()
-    return fit
+    return kit.add(session, fit)
 
 
 def delete(session: Session, fit: Fit) -> None:
-    session.delete(fit)
-    session.flush()
+    kit.delete(session, fit)
+
+
+def of_channel(session: Session, recording_id: int, channel_name: str) -> Sequence[Fit]:
+    return session.scalars(
+        select(Fit).where(Fit.recording_id == recording_id, Fit.channel_name == channel_name)
+    ).all()

@@ -7,10 +7,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from roadlab_core.signal.harmonic_fit import DEFAULT_K
+from roadlab_core.signal.preprocess import DEFAULT_BAND_HZ, DEFAULT_FILTER_ORDER
+from roadlab_core.signal.segmented import DEFAULT_OVERLAP_S, DEFAULT_WINDOW_S
 from server.ids import Text
-from server.signal.harmonic_fit import DEFAULT_K
-from server.signal.preprocess import DEFAULT_BAND_HZ, DEFAULT_FILTER_ORDER
-from server.signal.segmented import DEFAULT_OVERLAP_S, DEFAULT_WINDOW_S
 
 
 class FitCreate(BaseModel):
@@ -67,6 +67,9 @@ class FitSummary(BaseModel):
     seconds: float
     parameters: dict[str, Any]
     created_at: datetime
+    stale: dict[str, Any] | None = Field(
+        None, description="set when the channel's unit was corrected after this fit: reason, units, factor"
+    )
 
 
 class Overlay(BaseModel):

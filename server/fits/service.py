@@ -9,15 +9,18 @@ import numpy as np
 from numpy.typing import NDArray
 from sqlalchemy.orm import Session
 
+from roadlab_core.signal.decimate import min_max_envelope
+from roadlab_core.signal.fit_quality import quality_report
+from roadlab_core.signal.harmonic_fit import HarmonicFit
+from roadlab_core.signal.preprocess import Preprocessed, apply_steps, preprocess
+from roadlab_core.signal.segmented import SegmentedFit, fit_model, model_from_dict
 from server.errors import BadInput, Conflict, NotFound
 from server.fits import repository
 from server.fits.models import Fit
 from server.fits.schemas import FitCreate, FitList, FitRead, FitSummary, Overlay
-from server.references.dependents import describe, foreign_key_dependents
-from server.signal.fit_quality import quality_report
-from server.signal.harmonic_fit import HarmonicFit
-from server.signal.preprocess import Preprocessed, apply_steps, preprocess
-from server.signal.segmented import SegmentedFit, fit_model, model_from_dict
+from server.kit.dependents import describe, foreign_key_dependents
+from server.recordings import service as recordings
+from server.recordings.resample import resample_uniform
 
 MAX_SPECTRUM_POINTS = 1024  # per stored spectrum curve
 DEFAULT_OVERLAY_POINTS = 2000  # buckets of the measured-vs-fitted overlay
@@ -34,16 +37,17 @@ class _Channel:
     interpolated: bool
 
 
-def _load(session: Session, recording_id: int, channel: str) -> _Channel:
-    from server.recordings.service import get_recording, load_channel
+def check_inputs(session: Session, recording_id: int, body: FitCreate) -> None:
+    """The cheap refusals of `create_fit` (404 unknown recording/channel), before a job is queued."""
+    recordings.check_channel(session, recording_id, body.channel)
 
-    get_recording(session, recording_id)  # 404 for an unknown recording
-    loaded = load_channel(session, recording_id, channel)  # 404 for an unknown channel
+
+def _load(session: Session, recording_id: int, channel: str) -> _Channel:
+    recordings.get_recording(session, recording_id)  # 404 for an unknown recording
+    loaded = recordings.load_channel(session, recording_id, channel)  # 404 for an unknown channel
     samples, rate_hz, unit, time_s = loaded
     if time_s is None:
         return _Channel(np.asarray(samples, dtype=float), float(rate_hz), unit, False)
-    from server.recordings.resample import resample_uniform
-
     uniform, rate, _start = resample_uniform(np.asarray(time_s), np.asarray(samples, dtype=float))
     return _Channel(np.asarray(uniform, dtype=float), float(rate), unit, True)
 
@@ -147,9 +151,7 @@ def get_fit(session: Session, fit_id: int) -> Fit:
 def list_fits(
     session: Session, recording_id: int, *, offset: int, limit: int, channel: str | None = None
 ) -> FitList:
-    from server.recordings.service import get_recording
-
-    get_recording(session, recording_id)
+    recordings.get_recording(session, recording_id)
     rows, total = repository.page(session, recording_id, offset=offset, limit=limit, channel=channel)
     return FitList(items=[to_summary(r) for r in rows], total=total, offset=offset, limit=limit)
 
@@ -186,8 +188,6 @@ def to_read(session: Session, row: Fit, *, overlay_points: int | None = None) ->
 
 
 def _overlay(session: Session, row: Fit, max_points: int) -> Overlay:
-    from server.recordings.decimate import min_max_envelope
-
     if not 2 <= max_points <= MAX_OVERLAY_POINTS:
         raise BadInput(f"max_points must be in [2, {MAX_OVERLAY_POINTS}], got {max_points}")
     ch = _load(session, row.recording_id, row.channel_name)
@@ -214,3 +214,29 @@ def delete_fit(session: Session, fit_id: int) -> None:
     if found:
         raise Conflict(f"fit {row.id} is used by {describe(found)}; delete those first")
     repository.delete(session, row)
+
+
+def mark_stale(session: Session, recording_id: int, channel_name: str, change: dict[str, object]) -> None:
+    """Flag the fits of a channel whose unit was corrected: their coefficients came from the old values."""
+    reason = (
+        f"unit of {channel_name!r} changed from {change['from_unit'] or 'none'!s} to {change['to_unit']!s} "
+        f"after this fit; fit again"
+    )
+    for fit in repository.of_channel(session, recording_id, channel_name):
+        fit.quality = {**(fit.quality or {}), "stale": {"reason": reason, **change}}
+
+
+def install() -> None:
+    """Hear of unit corrections from recordings (app start)."""
+    recordings.on_unit_change("fits", mark_stale)
+
+
+# ---- the routes' use cases (each returns what the route answers) ------------------------------------
+
+
+def create(session: Session, recording_id: int, body: FitCreate) -> FitRead:
+    return to_read(session, create_fit(session, recording_id, body))
+
+
+def read(session: Session, fit_id: int, *, overlay_points: int | None = None) -> FitRead:
+    return to_read(session, get_fit(session, fit_id), overlay_points=overlay_points)

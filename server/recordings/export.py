@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from server.errors import BadInput
-from server.recordings.readers.types import ParsedChannel
+from server.recordings.parsed import ParsedChannel
 
 CSV_ROWS_PER_CHUNK = 65536
 _RPC_FIELD_BYTES = 95  # a header value is 96 bytes, NUL padded

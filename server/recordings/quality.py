@@ -8,101 +8,37 @@ recording.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
-
 import numpy as np
 
-if TYPE_CHECKING:
-    from server.recordings.readers.types import ParsedChannel
+from server.recordings.parsed import (
+    ChannelQuality,
+    Gap,
+    ParsedChannel,
+    QualitySummary,
+    Rail,
+    Segment,
+    TimeQuality,
+)
+
+# The result types (Gap ... QualitySummary) live with the readers' types, being part of a
+# ParsedRecording; importing them from here keeps working.
 
 # Tunables (all dimensionless unless stated)
 UNIFORM_RESIDUAL_FRACTION = 0.25  # timestamps within 1/4 sample of a uniform grid count as uniform
 GAP_FACTOR = 1.5  # a step longer than 1.5 x the median step is a gap
 CLIP_MIN_RUN = 3  # samples in a row exactly at the channel's max (or min) = clipped segment
+# Rail hits seen in the sample histogram: single samples at a sensor's rail (+-8 g at 100 Hz on
+# cobblestones) never make runs. An extreme value held by at least RAIL_MIN_SAMPLES samples and
+# by RAIL_EXCESS times more samples than the average distinct value next to it (within
+# RAIL_NEIGHBOUR_FRACTION of the range) is a rail.
+RAIL_MIN_SAMPLES = 5
+RAIL_EXCESS = 5.0
+RAIL_NEIGHBOUR_FRACTION = 0.05
 FLAT_MIN_RUN = 16  # samples in a row with the identical value = flat segment (stuck sensor, hold, padding)
 FLAT_MIN_DURATION_S = 0.05  # ... and lasting at least this long [s]
 DC_OFFSET_RATIO = 0.5  # |mean| / std above this flags a DC offset (e.g. gravity not removed)
 MAX_LISTED = 20  # at most this many gaps / segments are listed individually
 _BLOCK = 1 << 20  # samples per block in the blockwise checks
-
-
-@dataclass(frozen=True)
-class Gap:
-    """A step in the timestamps longer than GAP_FACTOR x the median step."""
-
-    start_s: float
-    duration_s: float
-
-
-@dataclass(frozen=True)
-class Segment:
-    """A run of samples: ``kind`` is ``clip_high``, ``clip_low`` or ``flat``."""
-
-    kind: str
-    start_s: float
-    n_samples: int
-
-
-@dataclass(frozen=True)
-class TimeQuality:
-    """Regularity of one time base.
-
-    ``residual_max_s`` is the largest distance of a timestamp from the uniform grid through
-    the first and last timestamp; ``jitter_std_s`` the standard deviation of the steps.
-    For a channel given only by a sample rate everything is exact (``uniform=True``, zeros).
-    """
-
-    uniform: bool
-    sample_rate_hz: float
-    start_s: float
-    dt_median_s: float
-    dt_min_s: float
-    dt_max_s: float
-    jitter_std_s: float
-    residual_max_s: float
-    n_gaps: int
-    gaps: tuple[Gap, ...]
-    n_duplicate_timestamps: int
-
-
-@dataclass(frozen=True)
-class ChannelQuality:
-    name: str
-    unit_known: bool
-    time: TimeQuality
-    n_duplicate_rows: int
-    clipped_samples: int
-    flat_samples: int
-    segments: tuple[Segment, ...]
-    mean: float
-    std: float
-    dc_offset_ratio: float
-    flags: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class QualitySummary:
-    """What is wrong (or fine) with a recording. ``flags`` is the union of the channel flags.
-
-    Flags: ``irregular_time``, ``gaps``, ``duplicate_timestamps``, ``duplicate_rows``,
-    ``clipping``, ``flat_segments``, ``dc_offset``, ``unknown_unit``, ``resampled``,
-    ``padding_stripped``.
-    """
-
-    uniform: bool
-    flags: tuple[str, ...]
-    channels: tuple[ChannelQuality, ...]
-    notes: tuple[str, ...] = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    def with_extra(self, *, flags: tuple[str, ...] = (), notes: tuple[str, ...] = ()) -> QualitySummary:
-        merged = tuple(dict.fromkeys(self.flags + flags))
-        return QualitySummary(
-            uniform=self.uniform, flags=merged, channels=self.channels, notes=self.notes + notes
-        )
 
 
 def summary_stats(samples: np.ndarray) -> dict[str, float]:
@@ -210,6 +146,30 @@ def _time_at(channel: ParsedChannel, index: int) -> float:
     return channel.start_s + index / channel.sample_rate_hz
 
 
+def find_rails(x: np.ndarray) -> list[Rail]:
+    """Rails of (N,) samples by the histogram: an excess of samples exactly at the max or the min."""
+    if x.size < RAIL_MIN_SAMPLES * 2:
+        return []
+    hi, lo = float(x.max()), float(x.min())
+    if not hi > lo:
+        return []
+    width = RAIL_NEIGHBOUR_FRACTION * (hi - lo)
+    out = []
+    for side, value in (("high", hi), ("low", lo)):
+        count = int(np.count_nonzero(x == value))
+        if count < RAIL_MIN_SAMPLES:
+            continue
+        near = x[(x != value) & (np.abs(x - value) <= width)]
+        if near.size:
+            distinct = np.unique(near).size
+            neighbour = near.size / distinct
+        else:
+            neighbour = 0.0
+        if count >= RAIL_EXCESS * max(neighbour, 1.0):
+            out.append(Rail(side, value, count, float(neighbour)))
+    return out
+
+
 def _segments(channel: ParsedChannel) -> tuple[list[Segment], int, int]:
     x = channel.samples
     if x.size < 2:
@@ -257,6 +217,17 @@ def channel_quality(channel: ParsedChannel, time_quality: TimeQuality | None = N
     if channel.time_s is not None and x.size > 1:
         dup_rows = int(np.count_nonzero((np.diff(channel.time_s) == 0) & (x[1:] == x[:-1])))
     segments, clipped, flat = _segments(channel)
+    rails = find_rails(x)
+    if rails:
+        # every sample on a rail is clipped; a side without a rail keeps its runs
+        clipped = 0
+        on_rail = {r.side: r.count for r in rails}
+        for side, value in (("high", float(x.max())), ("low", float(x.min()))):
+            if side in on_rail:
+                clipped += on_rail[side]
+            else:
+                _, lengths = _runs(x == value)
+                clipped += int(lengths[lengths >= CLIP_MIN_RUN].sum())
     flags: list[str] = []
     if not time_quality.uniform:
         flags.append("irregular_time")
@@ -286,6 +257,7 @@ def channel_quality(channel: ParsedChannel, time_quality: TimeQuality | None = N
         std=std,
         dc_offset_ratio=float(min(ratio, 1e300)),
         flags=tuple(flags),
+        rails=tuple(rails),
     )
 
 

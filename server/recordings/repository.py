@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from sqlalchemy import String, cast, delete, func, select
 from sqlalchemy.orm import Session, selectinload
 
+from server.kit import repository as kit
 from server.recordings.models import ChannelData, Recording, RecordingChannel
 
 
@@ -34,17 +35,13 @@ def page(
     ``surface`` matches road_surface case-insensitively; ``tag`` matches one element of the
     JSON tag list exactly (portable: the serialised list is searched for the quoted tag).
     """
-    where = []
+    stmt = select(Recording)
     if surface:
-        where.append(func.lower(Recording.road_surface) == surface.strip().lower())
+        stmt = stmt.where(func.lower(Recording.road_surface) == surface.strip().lower())
     if tag:
         pattern = "%" + _like_escape(json.dumps(tag.strip())) + "%"
-        where.append(cast(Recording.tags, String).like(pattern, escape="\\"))
-    total = session.scalar(select(func.count()).select_from(Recording).where(*where)) or 0
-    rows = session.scalars(
-        select(Recording).where(*where).order_by(Recording.id.desc()).limit(limit).offset(offset)
-    ).all()
-    return rows, int(total)
+        stmt = stmt.where(cast(Recording.tags, String).like(pattern, escape="\\"))
+    return kit.page(session, stmt, order_by=Recording.id.desc(), offset=offset, limit=limit)
 
 
 def channel(session: Session, recording_id: int, name: str) -> RecordingChannel | None:

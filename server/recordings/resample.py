@@ -16,8 +16,8 @@ from fractions import Fraction
 import numpy as np
 
 from server.errors import BadInput
+from server.recordings.parsed import ParsedChannel, ParsedRecording
 from server.recordings.quality import QualitySummary, assess_quality
-from server.recordings.readers.types import ParsedChannel, ParsedRecording
 
 MAX_RATE_RATIO_DENOMINATOR = 1000
 

@@ -78,6 +78,26 @@ class RecordingCreate(RecordingMetadata):
     time_column: str | None = Field(default=None, max_length=200)
     resample: bool = Field(default=False, description="resample irregular channels to a uniform grid")
     resample_rate_hz: float | None = Field(default=None, gt=0, description="target rate when resampling [Hz]")
+    units: dict[str, str] | None = Field(
+        default=None,
+        description='channel -> unit for channels without one in the file (JSON object; key "*" for every '
+        'channel without a unit), converted to SI, e.g. {"AccZ": "m/s^2"} or {"*": "g"}',
+    )
+
+    @field_validator("units")
+    @classmethod
+    def _units(cls, v: dict[str, str] | None) -> dict[str, str] | None:
+        if v is not None and (len(v) > 4096 or any(len(k) > 200 or len(u) > 50 for k, u in v.items())):
+            raise ValueError("units: at most 4096 entries, names up to 200 and units up to 50 characters")
+        return v
+
+
+class ChannelUpdate(BaseModel):
+    """``PATCH /api/recordings/{id}/channels/{name}``: correct a channel's unit (values re-converted to SI)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    unit: str = Field(min_length=1, max_length=50, description="the unit the values were recorded in, e.g. g")
 
 
 class RecordingUpdate(RecordingMetadata):
@@ -149,3 +169,17 @@ class SamplesRead(BaseModel):
     value: list[float]
     min: list[float]
     max: list[float]
+
+
+class ResampleRequest(BaseModel):
+    """``POST /api/recordings/{id}/resample``: a uniform copy of a stored recording, stored as a new one."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    rate_hz: float | None = Field(
+        default=None,
+        gt=0,
+        le=1_000_000,
+        description="target rate [Hz]; default: each irregular channel at its median rate (uniform ones unchanged)",
+    )
+    name: str | None = Field(default=None, max_length=200, description='default: "<name> (resampled ...)"')

@@ -6,22 +6,42 @@ and rolls back on any error, so a failed store leaves no row behind.
 
 from __future__ import annotations
 
+import hashlib
 import math
-from dataclasses import dataclass
-from typing import NamedTuple
+import os
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path, PurePath
+from typing import IO, Any, NamedTuple
 
 import numpy as np
+from anyio import to_thread
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from server.db import utcnow
+from roadlab_core.json_safe import json_safe
+from roadlab_core.signal.decimate import min_max_envelope
+from server.db import new_session, utcnow
 from server.errors import BadInput, Conflict, NotFound
-from server.recordings import codec, repository
-from server.recordings.dependents import dependents_of
+from server.fatigue.compute import as_stored_float32, recording_result
+from server.jobs.child import call_in_child
+from server.kit.dependents import describe, foreign_key_dependents
+from server.kit.download import Download
+from server.kit.upload import UploadedFile
+from server.recordings import codec, export, repository
 from server.recordings.models import ChannelData, Recording, RecordingChannel
-from server.recordings.quality import summary_stats
-from server.recordings.readers.types import ParsedChannel, ParsedRecording
-from server.recordings.schemas import RecordingCreate, RecordingUpdate
+from server.recordings.parsed import ParsedChannel, ParsedRecording
+from server.recordings.quality import channel_quality, summary_stats
+from server.recordings.readers import read_recording
+from server.recordings.resample import make_uniform
+from server.recordings.schemas import (
+    RecordingCreate,
+    RecordingList,
+    RecordingSummary,
+    RecordingUpdate,
+    SamplesRead,
+)
+from server.recordings.units import given_conversion, reinterpret_factor
 
 
 class LoadedChannel(NamedTuple):
@@ -106,11 +126,12 @@ def create_recording(
     sha256: str,
     size_bytes: int,
     encoded: list[list[EncodedChunk]] | None = None,
+    damage: dict[str, Any] | None = None,
 ) -> Recording:
     """Insert the recording, its channels and their samples (float32 SI) in the caller's transaction.
 
-    ``encoded`` (from :func:`encode_recording`) may be computed beforehand, outside the
-    transaction. Raises Conflict (409, ``existing_id``) for a file whose SHA-256 is already stored.
+    ``encoded`` (from :func:`encode_recording`) and ``damage`` (:func:`channels_damage`) may be
+    computed beforehand, outside the transaction. Raises Conflict (409, ``existing_id``) for a file whose SHA-256 is already stored.
     """
     check_not_duplicate(session, sha256)
     _check_channel_text(parsed.channels)
@@ -131,9 +152,10 @@ def create_recording(
         sha256=sha256,
         size_bytes=size_bytes,
         format=parsed.format,
-        file_metadata=_json_safe(parsed.metadata),
-        quality=_json_safe(quality),
+        file_metadata=json_safe(parsed.metadata),
+        quality=json_safe(quality),
         duration_s=max(c.duration_s for c in parsed.channels),
+        damage=damage,
     )
     session.add(rec)
     try:
@@ -157,7 +179,7 @@ def create_recording(
             start_s=ch.start_s,
             uniform=ch.time_s is None,
             stats=channel_stats(ch.samples),
-            header_stats=_json_safe(ch.header_stats) if ch.header_stats else None,
+            header_stats=json_safe(ch.header_stats) if ch.header_stats else None,
         )
         session.add(row)
         session.flush()
@@ -187,21 +209,208 @@ def _check_channel_text(channels: list[ParsedChannel]) -> None:
             )
 
 
-def _json_safe(value: object) -> object:
-    """Plain JSON: non-finite floats become None, tuples lists, numpy scalars Python numbers."""
-    if isinstance(value, dict):
-        return {str(k).replace("\x00", ""): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, str):
-        return value.replace("\x00", "")  # PostgreSQL JSON cannot hold NUL
-    if isinstance(value, (int, float, bool)) or value is None:
-        return value
-    return str(value).replace("\x00", "")
+async def upload_recording(session: Session, meta: RecordingCreate, upload: UploadedFile) -> Recording:
+    """Parse an uploaded file and store it as a recording; 409 with ``existing_id`` for a re-upload.
+
+    The slow parts run in worker threads. The early duplicate check uses a short session of its
+    own: the request's session must not open its transaction (on SQLite: take the write lock)
+    before the parsing is done.
+    """
+    await to_thread.run_sync(lambda: precheck_duplicate(upload.sha256, resample_asked=meta.resample))
+
+    def parse() -> tuple[ParsedRecording, list[list[EncodedChunk]], dict[str, Any]]:
+        # In a child process (the jobs' limits): parsing holds the CPU and the GIL for seconds
+        # on a large file, and the server's request threads must not wait for it. Linux opens the
+        # anonymous spool file through /proc; elsewhere it is parsed in this worker thread.
+        path = Path(f"/proc/{os.getpid()}/fd/{upload.file.fileno()}")
+        if path.exists():
+            return call_in_child(_parse, str(path), upload.filename, meta, what="parsing the upload")
+        return _parse(upload.file, upload.filename, meta)
+
+    parsed, encoded, damage = await to_thread.run_sync(parse)
+    if meta.name is None:
+        meta = meta.model_copy(update={"name": PurePath(upload.filename).stem[:200] or upload.filename})
+
+    def store() -> Recording:
+        return create_recording(
+            session,
+            parsed,
+            meta,
+            original_filename=upload.filename,
+            sha256=upload.sha256,
+            size_bytes=upload.size_bytes,
+            encoded=encoded,
+            damage=damage,
+        )
+
+    return await to_thread.run_sync(store)
+
+
+def _parse(
+    source: str | IO[bytes], filename: str, meta: RecordingCreate
+) -> tuple[ParsedRecording, list[list[EncodedChunk]], dict[str, Any]]:
+    parsed = read_recording(
+        source,
+        filename,
+        sample_rate_hz=meta.sample_rate_hz,
+        time_column=meta.time_column,
+        units=meta.units,
+    )
+    if meta.resample or meta.resample_rate_hz:
+        parsed = make_uniform(parsed, meta.resample_rate_hz)
+    return parsed, encode_recording(parsed), channels_damage(parsed)
+
+
+def channels_damage(parsed: ParsedRecording) -> dict[str, Any]:
+    """Damage of every channel at the default settings (k = 3, 5, 8), counted on the samples as they
+    will be stored (float32 SI), so it equals what a later count of the stored recording gives."""
+    return recording_result(
+        (c.name, c.unit, as_stored_float32(c.samples), c.sample_rate_hz) for c in parsed.channels
+    )
+
+
+def precheck_duplicate(sha256: str, *, resample_asked: bool = False) -> None:
+    """409 before any parsing for a file already stored (its own short session). With `resample`
+    asked, the answer says how to get a resampled copy of the stored recording."""
+    with new_session() as session:
+        existing = repository.id_by_sha256(session, sha256)
+    if existing is None:
+        return
+    if resample_asked:
+        raise Conflict(
+            {
+                "message": f"an identical file was already uploaded (recording #{existing}); to resample it, "
+                f"POST /api/recordings/{existing}/resample (“Resample” on its page), which stores a "
+                "resampled copy as a new recording",
+                "existing_id": existing,
+                "resample_url": f"/api/recordings/{existing}/resample",
+            }
+        )
+    raise duplicate_conflict(existing)
+
+
+Progress = Callable[[float, str], None]
+
+
+@dataclass
+class PreparedRecording:
+    """A recording parsed and encoded (the CPU work), ready to be stored in one short transaction."""
+
+    parsed: ParsedRecording
+    meta: RecordingCreate
+    original_filename: str
+    sha256: str
+    size_bytes: int
+    encoded: list[list[EncodedChunk]]
+    damage: dict[str, Any] | None = None  # default-settings damage (channels_damage)
+
+    def store(self, session: Session) -> Recording:
+        return create_recording(
+            session,
+            self.parsed,
+            self.meta,
+            original_filename=self.original_filename,
+            sha256=self.sha256,
+            size_bytes=self.size_bytes,
+            encoded=self.encoded,
+            damage=self.damage,
+        )
+
+
+def _encode_with_progress(
+    parsed: ParsedRecording, progress: Progress, lo: float, hi: float
+) -> list[list[EncodedChunk]]:
+    out = []
+    n = max(len(parsed.channels), 1)
+    for k, ch in enumerate(parsed.channels):
+        progress(lo + (hi - lo) * k / n, f"compressing channel {k + 1} of {n} ({ch.name})")
+        out.append(encode_channel(ch))
+    return out
+
+
+def prepare_upload(
+    file: Any, filename: str, meta: RecordingCreate, sha256: str, size_bytes: int, progress: Progress
+) -> PreparedRecording:
+    """Parse, convert, check and encode an uploaded file (a background job's compute part)."""
+    progress(0.05, f"reading {filename} ({size_bytes / 1e6:.3g} MB)")
+    parsed = read_recording(
+        file, filename, sample_rate_hz=meta.sample_rate_hz, time_column=meta.time_column, units=meta.units
+    )
+    if meta.resample or meta.resample_rate_hz:
+        progress(0.55, "resampling to a uniform time base")
+        parsed = make_uniform(parsed, meta.resample_rate_hz)
+    encoded = _encode_with_progress(parsed, progress, 0.6, 0.9)
+    if meta.name is None:
+        meta = meta.model_copy(update={"name": PurePath(filename).stem[:200] or filename})
+    progress(0.9, "counting the damage of every channel (rainflow, k = 3, 5, 8)")
+    damage = channels_damage(parsed)
+    progress(0.95, "storing")
+    return PreparedRecording(parsed, meta, filename, sha256, size_bytes, encoded, damage)
+
+
+def resampled_sha256(source_sha256: str, rate_hz: float | None) -> str:
+    """The identity of a resampled copy: one copy per source and rate (a second request is a 409)."""
+    return hashlib.sha256(f"{source_sha256} resampled to {rate_hz!r} Hz".encode()).hexdigest()
+
+
+def prepare_resample(
+    session: Session, recording_id: int, rate_hz: float | None, name: str | None, progress: Progress
+) -> PreparedRecording:
+    """A uniform copy of a stored recording (irregular channels interpolated at their median rate,
+    or every channel brought to `rate_hz`): parsed and encoded, to be stored as a new recording.
+    Stored samples are SI already; units, metadata and quality notes of the source are kept."""
+    rec = get_recording(session, recording_id)
+    if rate_hz is not None and not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise BadInput(f"rate_hz must be a positive number of Hz, got {rate_hz!r}")
+    sha = resampled_sha256(rec.sha256, rate_hz)
+    existing = repository.id_by_sha256(session, sha)
+    how = f"to {rate_hz:g} Hz" if rate_hz is not None else "to its median rate"
+    if existing is not None:
+        raise Conflict(
+            {
+                "message": f"recording {recording_id} was already resampled {how}: recording #{existing}",
+                "existing_id": existing,
+            }
+        )
+    progress(0.05, f"reading the {len(rec.channels)} channels of recording {recording_id}")
+    channels = load_recording_channels(session, recording_id)
+    source = ParsedRecording(format=rec.format, channels=channels, metadata=dict(rec.file_metadata or {}))
+    progress(0.4, f"resampling {how}")
+    parsed = make_uniform(source, rate_hz)
+    if parsed is source:
+        rates = sorted({c.sample_rate_hz for c in rec.channels})
+        raise BadInput(
+            f"recording {recording_id} has a uniform time base already ({', '.join(f'{r:g}' for r in rates)} Hz): "
+            "nothing to resample; give rate_hz for another rate"
+        )
+    parsed.metadata["resampled_from"] = {"recording_id": recording_id, "rate_hz": rate_hz}
+    encoded = _encode_with_progress(parsed, progress, 0.6, 0.9)
+    meta = RecordingCreate(
+        name=(name or f"{rec.name} (resampled {how})")[:200],
+        road_surface=rec.road_surface,
+        vehicle=rec.vehicle,
+        speed_m_s=rec.speed_m_s,
+        sensor_locations=rec.sensor_locations or {},
+        notes=rec.notes or "",
+        tags=rec.tags or [],
+    )
+    progress(0.9, "counting the damage of every channel (rainflow, k = 3, 5, 8)")
+    damage = channels_damage(parsed)
+    progress(0.95, "storing")
+    return PreparedRecording(parsed, meta, rec.original_filename, sha, rec.size_bytes, encoded, damage)
+
+
+def list_recordings(
+    session: Session, *, offset: int, limit: int, surface: str | None = None, tag: str | None = None
+) -> RecordingList:
+    """A page of recordings, newest first (``surface`` case-insensitive, ``tag`` one exact tag)."""
+    rows, total = repository.page(session, limit=limit, offset=offset, surface=surface, tag=tag)
+    return RecordingList(
+        items=[RecordingSummary.model_validate(r, from_attributes=True) for r in rows],
+        total=total,
+        limit=limit,
+        offset=offset,
+    )
 
 
 def get_recording(session: Session, recording_id: int) -> Recording:
@@ -233,20 +442,28 @@ def update_recording(session: Session, recording_id: int, changes: RecordingUpda
     return rec
 
 
+# Tables of this domain: they belong to the recording and are deleted with it.
+_OWN_TABLES = ("recordings", "recording_channels", "channel_data")
+
+
 def delete_recording(session: Session, recording_id: int) -> None:
     """Delete, refused with 409 while fits or anything else refer to the recording."""
     get_recording(session, recording_id)
-    deps = dependents_of(session, recording_id)
+    deps = foreign_key_dependents(session, "recordings", recording_id, own_tables=_OWN_TABLES)
     if deps:
-        listed = ", ".join(f"{n} {label}" for label, n in deps.items())
         raise Conflict(
             {
-                "message": f"recording {recording_id} is used by {listed}; delete those first",
+                "message": f"recording {recording_id} is used by {describe(deps)}; delete those first",
                 "dependents": deps,
             }
         )
     repository.delete_recording(session, recording_id)
     session.flush()
+
+
+def check_channel(session: Session, recording_id: int, channel_name: str) -> None:
+    """404 for an unknown recording or channel, from the channel's row alone (no samples read)."""
+    _channel_row(session, recording_id, channel_name)
 
 
 def _channel_row(session: Session, recording_id: int, channel_name: str) -> RecordingChannel:
@@ -352,3 +569,135 @@ def load_recording_channels(
             )
         )
     return out
+
+
+def update_channel_unit(
+    session: Session, recording_id: int, channel_name: str, unit: str
+) -> RecordingChannel:
+    """Set the unit a channel was recorded in and convert its stored values to SI again.
+
+    Stored values are ``factor(old unit) * raw``; they become ``factor(new unit) * raw``. The
+    change is appended to ``file_metadata["unit_changes"]``, the channel's statistics and
+    quality entry are recomputed, and fits of the channel get ``quality["stale"]`` (their
+    coefficients were computed from the old values)."""
+    row = _channel_row(session, recording_id, channel_name)
+    try:
+        conv = given_conversion(unit, f"unit of channel {channel_name!r}")
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    factor = reinterpret_factor(row.original_unit, conv)
+    old_unit, old_si = row.original_unit, row.unit
+    chunks = list(repository.chunks(session, row.id))
+    samples, time_s = _decode_chunks(chunks, not row.uniform)
+    samples = samples * factor
+    peak = float(np.max(np.abs(samples))) if samples.size else 0.0
+    if peak > _FLOAT32_MAX:
+        raise BadInput(
+            f"in {conv.original_unit} channel {channel_name!r} would reach {peak:.3g} (SI), beyond float32"
+        )
+    for chunk in chunks:
+        part = samples[chunk.first_sample : chunk.first_sample + chunk.n_samples]
+        chunk.samples = codec.encode(part, codec.SAMPLES_ENCODING)
+        chunk.encoding = codec.SAMPLES_ENCODING
+    row.unit, row.original_unit, row.unit_known = conv.si_unit, conv.original_unit, True
+    row.stats = channel_stats(samples)
+    if row.header_stats:
+        row.header_stats = {k: v * factor for k, v in row.header_stats.items()}
+    rec = row.recording
+    parsed = ParsedChannel(
+        name=row.name,
+        unit=row.unit,
+        original_unit=row.original_unit,
+        unit_known=True,
+        sample_rate_hz=row.sample_rate_hz,
+        samples=samples,
+        time_s=time_s,
+        start_s=row.start_s,
+    )
+    quality = dict(rec.quality or {})
+    entries = list(quality.get("channels") or [])
+    fresh = json_safe(asdict(channel_quality(parsed)))
+    for i, entry in enumerate(entries):
+        if entry.get("name") == row.name:
+            entries[i] = fresh
+    if entries:
+        quality["channels"] = entries
+        quality["flags"] = list(dict.fromkeys(f for e in entries for f in e.get("flags", [])))
+    rec.quality = quality
+    change = {
+        "channel": row.name,
+        "from_unit": old_unit,
+        "from_si_unit": old_si,
+        "to_unit": conv.original_unit,
+        "si_unit": conv.si_unit,
+        "factor_applied": factor,
+        "at": utcnow().isoformat(),
+    }
+    meta = dict(rec.file_metadata or {})
+    meta["unit_changes"] = [*meta.get("unit_changes", []), change]
+    rec.file_metadata = meta
+    rec.damage = None  # counted on the old values: counted again on its next read
+    rec.updated_at = utcnow()
+    _announce_unit_change(session, recording_id, row.name, change)
+    session.flush()
+    return row
+
+
+UnitChangeListener = Callable[[Session, int, str, dict[str, object]], None]
+"""listener(session, recording_id, channel_name, change) after a channel's unit was corrected."""
+
+_unit_change_listeners: dict[str, UnitChangeListener] = {}
+
+
+def on_unit_change(name: str, listener: UnitChangeListener) -> None:
+    """Register (or replace) a listener; fits register theirs at app start (recordings never import fits)."""
+    _unit_change_listeners[name] = listener
+
+
+def _announce_unit_change(
+    session: Session, recording_id: int, channel_name: str, change: dict[str, object]
+) -> None:
+    for listener in _unit_change_listeners.values():
+        listener(session, recording_id, channel_name, change)
+
+
+def channel_samples(
+    session: Session,
+    recording_id: int,
+    channel_name: str,
+    start_s: float | None,
+    end_s: float | None,
+    max_points: int,
+) -> SamplesRead:
+    """A window of one channel, decimated to at most ``max_points`` buckets with a min/max envelope."""
+    win = load_window(session, recording_id, channel_name, start_s, end_s)
+    env = min_max_envelope(win.t, win.samples, max_points)
+    ch = win.channel
+    return SamplesRead(
+        name=ch.name,
+        unit=ch.unit,
+        sample_rate_hz=ch.sample_rate_hz,
+        start_s=float(win.t[0]) if win.t.size else (start_s or 0.0),
+        end_s=float(win.t[-1]) if win.t.size else (end_s or 0.0),
+        n_samples=int(win.samples.size),
+        decimated=env.decimated,
+        t=env.t.tolist(),
+        value=env.value.tolist(),
+        min=env.min.tolist(),
+        max=env.max.tolist(),
+    )
+
+
+def export_recording(
+    session: Session, recording_id: int, format: str, names: list[str] | None, rpc3_data_type: str
+) -> Download:
+    """The stored channels (SI units) as CSV (``t [s]`` + one column per channel, streamed) or RPC III."""
+    rec = get_recording(session, recording_id)
+    chans = load_recording_channels(session, recording_id, names)
+    stem = PurePath(rec.original_filename).stem or f"recording-{recording_id}"
+    safe_stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem)[:100]
+    if format == "csv":
+        export.common_time_base(chans)  # refuse before the response starts
+        return Download(export.csv_chunks(chans), "text/csv", f"{safe_stem}.csv")
+    path = export.write_rpc3(chans, data_type=rpc3_data_type)
+    return Download(path, "application/octet-stream", f"{safe_stem}.rsp")

@@ -170,3 +170,29 @@ def split_header(header: str, *, time_column: bool = False) -> NameUnit:
     if m:
         return NameUnit(name=text, unit=m.group("unit").replace("m_s2", "m/s^2"))
     return NameUnit(name=text, unit=None)
+
+
+def known_units() -> list[str]:
+    """The unit spellings we convert (canonical keys), for error messages."""
+    return sorted(_UNITS)
+
+
+def given_conversion(unit: str, what: str) -> UnitConversion:
+    """The conversion of a unit a user gave (upload form, PATCH); ValueError for an unknown one.
+
+    A unit given by hand must be one we can convert to SI: an unknown spelling there is a
+    typo, not something to keep silently as it was."""
+    conv = conversion_for(unit)
+    if not conv.known:
+        raise ValueError(
+            f"{what}: unknown unit {unit.strip()!r}; known: {', '.join(sorted({k for k in _UNITS}))}"
+        )
+    return conv
+
+
+def reinterpret_factor(current_original_unit: str, new: UnitConversion) -> float:
+    """Factor turning values stored for ``current_original_unit`` into SI values for ``new``.
+
+    Stored values are ``factor(original) * raw``; the new SI values are ``factor(new) * raw``."""
+    old = conversion_for(current_original_unit)
+    return new.factor / old.factor

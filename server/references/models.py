@@ -43,4 +43,6 @@ class RigReference(Base):
     bandwidth_hz: Mapped[float | None] = mapped_column(Float, nullable=True)
     source_filename: Mapped[str | None] = mapped_column(String(255), nullable=True)
     samples_npz: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True, deferred=True)
+    # damage at the default count settings (server/fatigue/compute.py), None until first counted
+    damage: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from sqlalchemy import func, or_, select
+from sqlalchemy import or_, select
 from sqlalchemy.orm import Session, undefer
 
+from server.kit import repository as kit
 from server.references.models import RigReference
 
 
 def get(session: Session, reference_id: int, *, with_samples: bool = False) -> RigReference | None:
-    stmt = select(RigReference).where(RigReference.id == reference_id)
-    if with_samples:
-        stmt = stmt.options(undefer(RigReference.samples_npz))
-    return session.scalars(stmt).one_or_none()
+    return kit.get(
+        session,
+        RigReference,
+        reference_id,
+        options=[undefer(RigReference.samples_npz)] if with_samples else [],
+    )
 
 
 def page(
@@ -25,17 +28,12 @@ def page(
         stmt = stmt.where(or_(RigReference.front_fit_id == fit_id, RigReference.rear_fit_id == fit_id))
     if kind is not None:
         stmt = stmt.where(RigReference.kind == kind)
-    total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    rows = session.scalars(stmt.order_by(RigReference.id.desc()).offset(offset).limit(limit)).all()
-    return rows, int(total)
+    return kit.page(session, stmt, order_by=RigReference.id.desc(), offset=offset, limit=limit)
 
 
 def add(session: Session, reference: RigReference) -> RigReference:
-    session.add(reference)
-    session.flush()
-    return reference
+    return kit.add(session, reference)
 
 
 def delete(session: Session, reference: RigReference) -> None:
-    session.delete(reference)
-    session.flush()
+    kit.delete(session, reference)

@@ -7,71 +7,94 @@ from typing import Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.signal.reference import MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ
+from roadlab_core.signal.sampled_displacement import DEFAULT_BANDWIDTH_HZ
+from server.audit import service as audit
+from server.auth.deps import EngineerDep, ViewerDep
 from server.body_limit import upload_endpoint
 from server.db import SessionDep
 from server.errors import BadInput
 from server.ids import MAX_DB_INT, DbId, DbIdFilter, PageDep
+from server.jobs import service as jobs
+from server.jobs.schemas import AsyncQuery, JobRead
+from server.kit.upload import multipart_form_schema, read_multipart_upload
+from server.kit.validation import validation_message
 from server.references import service
 from server.references.schemas import (
     EnvelopeOverrides,
     ReferenceCreate,
     ReferenceList,
+    ReferencePreview,
     ReferenceRead,
     ReferenceSamplesRead,
     ShapingFields,
 )
-from server.signal.reference import DEFAULT_LOOP_RATE_HZ, MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ
-from server.signal.sampled_displacement import DEFAULT_BANDWIDTH_HZ
 
-router = APIRouter(prefix="/references", tags=["references"])
+router = APIRouter(prefix="/references", tags=["references"], dependencies=[ViewerDep])
 
 _SHAPING_FIELDS = tuple(ShapingFields.model_fields)
 _ENVELOPE_FIELDS = tuple(EnvelopeOverrides.model_fields)
 
-_UPLOAD_SCHEMA: dict[str, Any] = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["file"],
-                    "properties": {
-                        "file": {
-                            "type": "string",
-                            "format": "binary",
-                            "description": "CSV with a header t, x_front, x_rear (s, m, m)",
-                        },
-                        "name": {"type": "string"},
-                        "rig_id": {"type": "integer"},
-                        "bandwidth_hz": {"type": "number", "description": f"default {DEFAULT_BANDWIDTH_HZ}"},
-                        **{f: {"type": "string"} for f in _SHAPING_FIELDS + _ENVELOPE_FIELDS},
-                    },
-                }
-            }
-        },
-    }
+_UPLOAD_SCHEMA = multipart_form_schema(
+    "CSV with a header t, x_front, x_rear (s, m, m)",
+    {
+        "name": {"type": "string"},
+        "rig_id": {"type": "integer"},
+        "bandwidth_hz": {"type": "number", "description": f"default {DEFAULT_BANDWIDTH_HZ}"},
+        **{f: {"type": "string"} for f in _SHAPING_FIELDS + _ENVELOPE_FIELDS},
+    },
+)
+
+
+_JOB_RESPONSE: dict[int | str, dict[str, Any]] = {
+    202: {"model": JobRead, "description": "still computing (or ?async=true): poll the job"}
 }
 
 
-def _validation_detail(exc: ValidationError) -> str:
-    return "; ".join(f"{'.'.join(str(p) for p in e['loc']) or 'body'}: {e['msg']}" for e in exc.errors())
+@router.post(
+    "", dependencies=[EngineerDep], status_code=201, response_model=ReferenceRead, responses=_JOB_RESPONSE
+)
+async def create_reference(
+    body: ReferenceCreate, request: Request, async_: AsyncQuery = False
+) -> ReferenceRead | JSONResponse:
+    """Shape a reference from fits; 422 with the reason when it cannot be made rig-safe.
+    A background job (docs/jobs.md): 201 when it ends within ROADLAB_JOB_INLINE_WAIT_S, else 202 + job."""
+    params = {"body": body.model_dump(mode="json")}
+    return await jobs.run_as_job(  # type: ignore[no-any-return]
+        request,
+        "reference_from_fits",
+        params,
+        service.read,
+        precheck=lambda session: service.check_inputs(session, body),
+    )
 
 
-@router.post("", status_code=201, response_model=ReferenceRead)
-def create_reference(body: ReferenceCreate, session: SessionDep) -> ReferenceRead:
-    """Shape a reference from fits; 422 with the reason when it cannot be made rig-safe."""
-    return service.to_read(session, service.create_from_fits(session, body))
+@router.post("/preview", dependencies=[EngineerDep], response_model=ReferencePreview, responses=_JOB_RESPONSE)
+async def preview_reference(
+    body: ReferenceCreate, request: Request, async_: AsyncQuery = False
+) -> ReferencePreview | JSONResponse:
+    """Build a reference from fits as POST /api/references would, but store nothing (a dry run):
+    its usage against the rig's limits and x/v/a sampled for a plot; the same 422 refusals.
+    A background job like creating one (docs/jobs.md); the job's result is `{"preview": ...}`."""
+    params = {"body": body.model_dump(mode="json")}
+    return await jobs.run_as_job(request, "reference_preview", params, service.read)  # type: ignore[no-any-return]
 
 
-@router.post("/upload", status_code=201, response_model=ReferenceRead, openapi_extra=_UPLOAD_SCHEMA)
+@router.post(
+    "/upload",
+    dependencies=[EngineerDep],
+    status_code=201,
+    response_model=ReferenceRead,
+    openapi_extra=_UPLOAD_SCHEMA,
+    responses=_JOB_RESPONSE,
+)
 @upload_endpoint
-async def upload_reference(request: Request, session: SessionDep) -> ReferenceRead:
+async def upload_reference(request: Request, async_: AsyncQuery = False) -> ReferenceRead | JSONResponse:
     """A displacement CSV made elsewhere (t [s], x_front [m], x_rear [m]), shaped like any other reference."""
-    from server.recordings.upload import read_multipart_upload
-
     form = await read_multipart_upload(request)
     try:
         if form.file is None:
@@ -90,26 +113,23 @@ async def upload_reference(request: Request, session: SessionDep) -> ReferenceRe
                 raise BadInput(f"rig_id must be in [1, {MAX_DB_INT}], got {rig_id}")
             bandwidth = float(fields.get("bandwidth_hz", DEFAULT_BANDWIDTH_HZ))
         except ValidationError as exc:
-            raise BadInput(_validation_detail(exc)) from None
+            raise BadInput(validation_message(exc)) from None
         except ValueError as exc:
             raise BadInput(f"rig_id / bandwidth_hz: {exc}") from None
         upload = form.file
-        data = upload.file.read()
-
-        def store() -> ReferenceRead:
-            row = service.create_from_upload(
-                session,
-                data,
-                filename=upload.filename,
-                name=fields.get("name"),
-                shaping=shaping,
-                envelope=envelope,
-                rig_id=rig_id,
-                bandwidth_hz=bandwidth,
-            )
-            return service.to_read(session, row)
-
-        return await run_in_threadpool(store)
+        data = await run_in_threadpool(upload.file.read)
+        params = {
+            "filename": upload.filename,
+            "name": fields.get("name"),
+            "shaping": shaping.model_dump(mode="json"),
+            "envelope": envelope.model_dump(mode="json"),
+            "rig_id": rig_id,
+            "bandwidth_hz": bandwidth,
+        }
+        # parsed, splined and shaped in the job's process (a 2000 s table no longer stops the server)
+        return await jobs.run_as_job(  # type: ignore[no-any-return]
+            request, "reference_upload", params, service.read, input_bytes=data
+        )
     except UnicodeDecodeError:
         raise BadInput("the displacement file is not UTF-8 text (expected a CSV)") from None
     finally:
@@ -128,7 +148,7 @@ def list_references(
 
 @router.get("/{reference_id}", response_model=ReferenceRead)
 def read_reference(reference_id: DbId, session: SessionDep) -> ReferenceRead:
-    return service.to_read(session, service.get_reference(session, reference_id))
+    return service.read(session, reference_id)
 
 
 @router.get(
@@ -142,7 +162,7 @@ def reference_samples(
     reference_id: DbId,
     session: SessionDep,
     rate: float = Query(
-        DEFAULT_LOOP_RATE_HZ, ge=MIN_SAMPLE_RATE_HZ, le=MAX_SAMPLE_RATE_HZ, description="loop rate [Hz]"
+        LOOP_RATE_HZ, ge=MIN_SAMPLE_RATE_HZ, le=MAX_SAMPLE_RATE_HZ, description="loop rate [Hz]"
     ),
     start: float | None = Query(
         None, description="first sample time [s], reference time (0 = fade-in start)"
@@ -173,8 +193,9 @@ def reference_samples(
     return Response(content=json.dumps(body), media_type="application/json")
 
 
-@router.delete("/{reference_id}", status_code=204)
-def delete_reference(reference_id: DbId, session: SessionDep) -> Response:
+@router.delete("/{reference_id}", dependencies=[EngineerDep], status_code=204)
+def delete_reference(reference_id: DbId, request: Request, session: SessionDep) -> Response:
     """409 while runs or campaign blocks use the reference."""
     service.delete_reference(session, reference_id)
+    audit.record_request(session, request, "reference.delete", "reference", reference_id)
     return Response(status_code=204)

@@ -7,12 +7,12 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from roadlab_core.signal.reference import DEFAULT_FADE_S
 from server.ids import BodyId, Text
-from server.signal.reference import DEFAULT_FADE_S
 
 
 class EnvelopeOverrides(BaseModel):
-    """Replace parts of the rig envelope (defaults: the paper's rig, `server.signal.envelope`)."""
+    """Replace parts of the rig envelope (defaults: the paper's rig, `roadlab_core.signal.envelope`)."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -25,7 +25,7 @@ class EnvelopeOverrides(BaseModel):
 
 
 class ShapingFields(BaseModel):
-    """How the reference is made safe (see `server.signal.reference.ShapingOptions`)."""
+    """How the reference is made safe (see `roadlab_core.signal.reference.ShapingOptions`)."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -98,3 +98,23 @@ class ReferenceSamplesRead(BaseModel):
     v_m_s: list[list[float]]
     a_m_s2: list[list[float]]
     j_m_s3: list[list[float]]
+
+
+class ReferencePreview(BaseModel):
+    """A reference built but not stored (POST /api/references/preview): what creating it would store,
+    and x/v/a [front, rear] per sample at `rate_hz` (at most about 2000 samples) for a plot."""
+
+    name: str
+    front_fit_id: int
+    rear_fit_id: int | None
+    rear_delay_s: float
+    speed_m_s: float | None
+    duration_s: float
+    envelope: dict[str, float]
+    options: dict[str, Any]
+    usage: dict[str, Any] = Field(description="peaks vs limits on a dense grid (ReferenceUsage)")
+    rate_hz: float
+    t_s: list[float]
+    x_m: list[list[float]]
+    v_m_s: list[list[float]]
+    a_m_s2: list[list[float]]

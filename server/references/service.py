@@ -7,17 +7,39 @@ import math
 import threading
 from collections import OrderedDict
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from sqlalchemy.orm import Session
 
-from server.errors import BadInput, Conflict, NotFound
-from server.fits.models import Fit
-from server.recordings.models import Recording
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.signal.envelope import RigEnvelope
+from roadlab_core.signal.reference import (
+    MIN_SAMPLE_RATE_HZ,
+    ActuatorSource,
+    ShapedReference,
+    ShapingOptions,
+    shape_reference,
+)
+from roadlab_core.signal.sampled_displacement import (
+    DEFAULT_BANDWIDTH_HZ,
+    DisplacementTable,
+    SampledDisplacement,
+    read_displacement_csv,
+)
+from roadlab_core.signal.segmented import model_from_dict
+from roadlab_core.wire.reference_samples import ReferenceSamples
+from server.errors import BadInput, Conflict, NotFound, check_decoded
+from server.fatigue.compute import reference_result
+from server.fits import service as fits
+from server.kit.dependents import describe, foreign_key_dependents
+from server.recordings import service as recordings
 from server.references import repository
-from server.references.dependents import describe, foreign_key_dependents
 from server.references.models import RigReference
+from server.rigs import service as rigs
+
+if TYPE_CHECKING:
+    from server.fits.models import Fit
 from server.references.schemas import (
     EnvelopeOverrides,
     ReferenceCreate,
@@ -25,21 +47,6 @@ from server.references.schemas import (
     ReferenceRead,
     ShapingFields,
 )
-from server.signal.envelope import RigEnvelope
-from server.signal.reference import (
-    ActuatorSource,
-    ReferenceSamples,
-    ShapedReference,
-    ShapingOptions,
-    shape_reference,
-)
-from server.signal.sampled_displacement import (
-    DEFAULT_BANDWIDTH_HZ,
-    DisplacementTable,
-    SampledDisplacement,
-    read_displacement_csv,
-)
-from server.signal.segmented import model_from_dict
 
 ACCELERATION_UNIT = "m/s^2"
 MAX_UPLOAD_SAMPLES = 20_000_000  # rows of an uploaded displacement CSV
@@ -57,11 +64,7 @@ _cache_lock = threading.Lock()
 def _envelope(session: Session, rig_id: int | None, overrides: EnvelopeOverrides) -> RigEnvelope:
     base = RigEnvelope()
     if rig_id is not None:
-        from server.rigs.models import Rig
-
-        rig = session.get(Rig, rig_id)
-        if rig is None:
-            raise NotFound(f"rig {rig_id} not found")
+        rig = rigs.get_rig(session, rig_id)
         g, lim = rig.geometry or {}, rig.limits or {}
         base = base.with_overrides(
             stroke_m=g.get("stroke_m"),
@@ -94,13 +97,6 @@ def _shaping_dict(fields: ShapingFields) -> dict[str, Any]:
 # ---- sources ------------------------------------------------------------------------------------------
 
 
-def _fit(session: Session, fit_id: int) -> Fit:
-    fit = session.get(Fit, fit_id)
-    if fit is None:
-        raise NotFound(f"fit {fit_id} not found")
-    return fit
-
-
 def _fit_source(fit: Fit) -> tuple[Any, tuple[float, float]]:
     """The fit's model as a displacement source, and the window where it represents data (s)."""
     if fit.unit != ACCELERATION_UNIT:
@@ -114,11 +110,11 @@ def _fit_source(fit: Fit) -> tuple[Any, tuple[float, float]]:
 def _fit_actuators(session: Session, ref: RigReference) -> tuple[ActuatorSource, ActuatorSource]:
     if ref.front_fit_id is None:  # pragma: no cover - guarded at creation
         raise BadInput(f"reference {ref.id} has no front fit")
-    front_model, front_domain = _fit_source(_fit(session, ref.front_fit_id))
+    front_model, front_domain = _fit_source(fits.get_fit(session, ref.front_fit_id))
     if ref.rear_fit_id is None:
         rear_model, rear_domain = front_model, front_domain
     else:
-        rear_model, rear_domain = _fit_source(_fit(session, ref.rear_fit_id))
+        rear_model, rear_domain = _fit_source(fits.get_fit(session, ref.rear_fit_id))
     return (
         ActuatorSource(front_model, 0.0, front_domain),
         ActuatorSource(rear_model, float(ref.rear_delay_s), rear_domain),
@@ -146,8 +142,7 @@ def _rear_delay(
         return 0.0, body.speed_m_s
     speed = body.speed_m_s
     if speed is None:
-        recording = session.get(Recording, front.recording_id)
-        speed = recording.speed_m_s if recording is not None else None
+        speed = recordings.get_recording(session, front.recording_id).speed_m_s
     if speed is None:
         raise BadInput(
             "the rear delay is unknown: give delay_s (the paper used 0.1 s), speed_m_s, or a rear_fit_id "
@@ -159,11 +154,65 @@ def _rear_delay(
 # ---- create ----------------------------------------------------------------------------------------------
 
 
-def create_from_fits(session: Session, body: ReferenceCreate) -> RigReference:
-    """Shape and store a reference from fits; BadInput (422) with the reason if it cannot be made safe."""
+def check_inputs(session: Session, body: ReferenceCreate) -> None:
+    """The cheap refusals of `create_from_fits` (404 unknown fits or rig), before a job is queued."""
+    _envelope(session, body.rig_id, body.envelope)
+    fits.get_fit(session, body.front_fit_id)
+    if body.rear_fit_id is not None:
+        fits.get_fit(session, body.rear_fit_id)
+
+
+def create_from_fits(session: Session, body: ReferenceCreate, *, count_damage: bool = False) -> RigReference:
+    """Shape and store a reference from fits; BadInput (422) with the reason if it cannot be made safe.
+
+    `count_damage` (the job's process does): its damage at the default settings is stored with it."""
+    row, shaped = _shape_from_fits(session, body)
+    if count_damage:
+        row.damage = _damage(row, shaped)
+    return repository.add(session, row)
+
+
+def _damage(row: RigReference, shaped: ShapedReference) -> dict[str, Any]:
+    return reference_result(
+        shaped,
+        kind=row.kind,
+        options=row.options or {},
+        parameters=row.parameters or {},
+        usage=row.usage or {},
+    )
+
+
+PREVIEW_POINTS = 2000  # samples per actuator in a preview (the peaks come from `usage`, on a dense grid)
+
+
+def preview_from_fits(session: Session, body: ReferenceCreate) -> dict[str, Any]:
+    """What `create_from_fits` would store, and x/v/a sampled for a plot, storing nothing.
+    The same refusals (BadInput, 422) as creating it."""
+    row, shaped = _shape_from_fits(session, body)
+    rate = min(float(LOOP_RATE_HZ), max(MIN_SAMPLE_RATE_HZ, PREVIEW_POINTS / max(shaped.duration_s, 1e-3)))
+    s = shaped.sample(rate)
+    return {
+        "name": row.name,
+        "front_fit_id": row.front_fit_id,
+        "rear_fit_id": row.rear_fit_id,
+        "rear_delay_s": row.rear_delay_s,
+        "speed_m_s": row.speed_m_s,
+        "duration_s": row.duration_s,
+        "envelope": row.envelope,
+        "options": row.options,
+        "usage": row.usage,
+        "rate_hz": rate,
+        "t_s": s.t_s.tolist(),
+        "x_m": s.x_m.tolist(),
+        "v_m_s": s.v_m_s.tolist(),
+        "a_m_s2": s.a_m_s2.tolist(),
+    }
+
+
+def _shape_from_fits(session: Session, body: ReferenceCreate) -> tuple[RigReference, ShapedReference]:
     env = _envelope(session, body.rig_id, body.envelope)
-    front_fit = _fit(session, body.front_fit_id)
-    rear_fit = _fit(session, body.rear_fit_id) if body.rear_fit_id is not None else None
+    front_fit = fits.get_fit(session, body.front_fit_id)
+    rear_fit = fits.get_fit(session, body.rear_fit_id) if body.rear_fit_id is not None else None
     if rear_fit is not None and rear_fit.recording_id != front_fit.recording_id:
         raise BadInput(
             f"front fit {front_fit.id} and rear fit {rear_fit.id} come from different recordings "
@@ -189,7 +238,7 @@ def create_from_fits(session: Session, body: ReferenceCreate) -> RigReference:
         usage=_usage_dict(shaped),
         duration_s=shaped.duration_s,
     )
-    return repository.add(session, row)
+    return row, shaped
 
 
 def _default_name(front: Fit, rear: Fit | None, delay: float) -> str:
@@ -203,7 +252,7 @@ def _usage_dict(shaped: ShapedReference) -> dict[str, Any]:
     return shaped.usage.to_dict()
 
 
-def create_from_upload(
+def upload(
     session: Session,
     data: bytes,
     *,
@@ -213,9 +262,13 @@ def create_from_upload(
     envelope: EnvelopeOverrides,
     rig_id: int | None = None,
     bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ,
-) -> RigReference:
-    """Shape and store a reference from a displacement CSV (t [s], x_front [m], x_rear [m])."""
+) -> ReferenceRead:
+    """Shape and store a reference from a displacement CSV (t [s], x_front [m], x_rear [m]) (the upload route)."""
     env = _envelope(session, rig_id, envelope)
+    lines = data.count(b"\n") + 1  # an upper bound of the rows, before anything is parsed
+    check_decoded(3 * lines, f"the displacement CSV ({lines:,} lines x 3 columns)")
+    if lines > MAX_UPLOAD_SAMPLES + 10_000:  # room for a header and comment lines
+        raise BadInput(f"the CSV has {lines} lines; at most {MAX_UPLOAD_SAMPLES} rows are accepted")
     table = read_displacement_csv(data)
     if table.t_s.size > MAX_UPLOAD_SAMPLES:
         raise BadInput(f"the CSV has {table.t_s.size} rows; at most {MAX_UPLOAD_SAMPLES} are accepted")
@@ -239,7 +292,8 @@ def create_from_upload(
         source_filename=filename,
         samples_npz=_table_npz(table),
     )
-    return repository.add(session, row)
+    row.damage = _damage(row, shaped)  # (a job's process: uploads are shaped in jobs only)
+    return to_read(session, repository.add(session, row))
 
 
 def _table_npz(table: DisplacementTable) -> bytes:
@@ -261,8 +315,7 @@ def get_reference(session: Session, reference_id: int) -> RigReference:
 def recording_id_of(session: Session, row: RigReference) -> int | None:
     if row.front_fit_id is None:
         return None
-    fit = session.get(Fit, row.front_fit_id)
-    return fit.recording_id if fit is not None else None
+    return fits.get_fit(session, row.front_fit_id).recording_id
 
 
 def to_read(session: Session, row: RigReference) -> ReferenceRead:
@@ -335,6 +388,11 @@ def sample_reference(
     lo = 0.0 if start_s is None else max(start_s, 0.0)
     hi = shaped.duration_s + 1.0 / rate_hz if end_s is None else min(end_s, shaped.duration_s + 1.0 / rate_hz)
     expected = (hi - lo) * rate_hz + 1
+    # t, and x, v, a, jerk of two actuators: 9 float64 per sample, held while the answer is encoded
+    check_decoded(
+        int(min(max(expected, 0.0), 2.0**62)) * 9,
+        f"{expected:.0f} samples at {rate_hz:g} Hz (request a range with start and end)",
+    )
     if expected > max_samples:
         raise BadInput(
             f"{expected:.0f} samples requested; at most {max_samples} per response here: "
@@ -361,3 +419,14 @@ def _forget(reference_id: int) -> None:
 def references_of_fit(session: Session, fit_id: int) -> Sequence[RigReference]:
     rows, _ = repository.page(session, offset=0, limit=1000, fit_id=fit_id)
     return rows
+
+
+# ---- the routes' use cases (each returns what the route answers) ------------------------------------
+
+
+def create(session: Session, body: ReferenceCreate) -> ReferenceRead:
+    return to_read(session, create_from_fits(session, body))
+
+
+def read(session: Session, reference_id: int) -> ReferenceRead:
+    return to_read(session, get_reference(session, reference_id))

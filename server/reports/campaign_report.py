@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from server.signal.run_recording import ACTUATORS
+from roadlab_core.wire.run_recording import ACTUATORS
 
 DRIFT_METRICS = ("rmse_m", "max_error_m", "std_error_m", "u_rms_v", "relative_rmse")
 DRIFT_PER_RUNS = 100  # slopes are reported per this many runs

@@ -8,12 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.wire.run_recording import ACTUATORS, RunRecording
 from server.errors import BadInput
 from server.recordings.export import csv_chunks, write_rpc3
-from server.recordings.readers.types import ParsedChannel
-from server.signal.run_recording import ACTUATORS, RunRecording
-
-DEFAULT_RATE_HZ = 1000.0  # assumed loop rate when a recording has fewer than two ticks [Hz]
+from server.recordings.parsed import ParsedChannel
 
 # recording field -> (channel stem, unit); channel name = f"{stem}_{actuator}"
 _FIELDS = (
@@ -40,11 +39,12 @@ def _channel(name: str, unit: str, samples: np.ndarray, rate_hz: float, start_s:
 
 
 def recording_channels(rec: RunRecording) -> list[ParsedChannel]:
-    """Every recorded series per actuator, the error e = x_ref - x, and the estimates theta.
+    """Every recorded series per actuator, the error e = x_ref - x, the estimates theta and the response
+    channels (under their own names and units).
 
     The loop ticks are uniform, so channels carry a rate (1 / median tick) and a start time.
     """
-    rate = float(1.0 / np.median(np.diff(rec.t_s))) if rec.n > 1 else DEFAULT_RATE_HZ
+    rate = float(1.0 / np.median(np.diff(rec.t_s))) if rec.n > 1 else LOOP_RATE_HZ
     start = float(rec.t_s[0]) if rec.n else 0.0
     out: list[ParsedChannel] = []
     for field, stem, unit in _FIELDS:
@@ -59,6 +59,8 @@ def recording_channels(rec: RunRecording) -> list[ParsedChannel]:
             _channel(f"theta_{name}_{act}", "1", rec.theta[:, i, p], rate, start)
             for i, act in enumerate(ACTUATORS)
         )
+    for c, (name, unit) in enumerate(zip(rec.response_names, rec.response_units, strict=True)):
+        out.append(_channel(name, unit, rec.response[:, c], rate, start))
     return out
 
 

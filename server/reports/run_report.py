@@ -1,6 +1,6 @@
 """A run's report from its recording: per-actuator Table 3, spectra, tracking response, estimates.
 
-Pure functions (no web, no DB). Tracking metrics come from `server.signal.tracking`; this module
+Pure functions (no web, no DB). Tracking metrics come from `roadlab_core.signal.tracking`; this module
 adds the reference-vs-measured power spectra, the decimated parameter-estimate trajectories,
 and the JSON packaging (NaN and inf become null so every backend can store it).
 """
@@ -14,8 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import welch
 
-from server.signal.run_recording import ACTUATORS, RunRecording
-from server.signal.tracking import error_histogram, frequency_response, tracking_metrics
+from roadlab_core.json_safe import json_safe
+from roadlab_core.signal.tracking import error_histogram, frequency_response, tracking_metrics
+from roadlab_core.wire.run_recording import ACTUATORS, RunRecording
 
 REPORT_SCHEMA = 1
 SPECTRUM_F_MAX_HZ = 50.0  # spectra shown up to [Hz]
@@ -23,32 +24,6 @@ SPECTRUM_SEGMENT_S = 2.0  # Welch segment length: 0.5 Hz resolution [s]
 MAX_TRAJECTORY_POINTS = 1000  # parameter-estimate trajectories are decimated to at most this (plots)
 FINAL_ESTIMATE_FRACTION = 0.1  # "final" estimate = mean over the last 10 % of the run
 MIN_SAMPLES = 16  # fewer valid samples: no metrics
-
-
-def _numeric_safe(arr: NDArray[Any]) -> Any:
-    """A numeric array as nested lists, non-finite entries as None."""
-    if arr.dtype.kind != "f" or np.isfinite(arr).all():
-        return arr.tolist()
-    return np.where(np.isfinite(arr), arr.astype(object), np.array(None, dtype=object)).tolist()
-
-
-def json_safe(value: Any) -> Any:
-    """Recursively replace NaN/inf by None and numpy scalars/arrays by Python values."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, np.ndarray) and value.dtype.kind in "biuf":
-        return _numeric_safe(value)
-    if isinstance(value, list | tuple):
-        if value and all(type(v) is float or type(v) is int for v in value):  # fast path: flat numbers
-            return _numeric_safe(np.asarray(value)) if any(type(v) is float for v in value) else list(value)
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, np.generic):
-        return json_safe(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def finite_prefix(recording: RunRecording) -> int:
@@ -131,6 +106,22 @@ def parameter_trajectories(rec: RunRecording) -> dict[str, Any]:
     }
 
 
+def response_summary(rec: RunRecording, n: int) -> dict[str, dict[str, Any]]:
+    """Per response channel over the first n (finite) samples: its unit, mean, rms and peak |value|."""
+    out: dict[str, dict[str, Any]] = {}
+    for c, (name, unit) in enumerate(zip(rec.response_names, rec.response_units, strict=True)):
+        x = rec.response[:n, c]
+        x = x[np.isfinite(x)]
+        out[name] = {
+            "unit": unit,
+            "n": int(x.size),
+            "mean": float(np.mean(x)) if x.size else None,
+            "rms": float(np.sqrt(np.mean(x**2))) if x.size else None,
+            "peak_abs": float(np.max(np.abs(x))) if x.size else None,
+        }
+    return out
+
+
 def build_run_report(
     recording: RunRecording,
     *,
@@ -179,6 +170,7 @@ def build_run_report(
         },
         "actuators": actuators,
         "parameter_estimates": parameter_trajectories(recording),
+        "response": response_summary(recording, n),
         "safety_events": safety_events,
         "live_metrics": live_metrics,
         "notes": notes,

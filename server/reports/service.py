@@ -1,37 +1,31 @@
-"""Report assembly from stored results: run report, channel downloads, campaign report."""
+"""Report assembly from stored results: run report, channel downloads, campaign report.
+
+A run's report is built from plain values (`run_report.build_run_report`: a recording, a
+status, lists and dicts) when the workers domain stores the result, so reports know nothing
+of the worker protocol's schemas.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.campaigns import scheduler
-from server.campaigns.service import get_campaign
-from server.campaigns.service import to_read as campaign_read
+from roadlab_core.json_safe import json_safe
+from roadlab_core.wire.run_recording import RunRecording
+from server.campaigns import service as campaigns
 from server.errors import NotFound
+from server.kit.download import Download
 from server.reports.campaign_report import RunSummary, build_campaign_report
-from server.reports.run_report import build_run_report, json_safe
-from server.runs.models import Run, RunResult
-from server.runs.service import get_run
-from server.runs.service import to_read as run_read
-from server.signal.run_recording import RunRecording
-from server.workers.schemas import ResultMeta
+from server.reports.channels import recording_csv, recording_rpc3
+from server.runs import service as runs
 
-
-def compute_run_report(recording: RunRecording, meta: ResultMeta) -> tuple[dict[str, Any], dict[str, Any]]:
-    return build_run_report(
-        recording,
-        status=meta.status,
-        reason=meta.reason,
-        safety_events=json_safe([e.model_dump() for e in meta.safety_events]),
-        live_metrics=json_safe(meta.live_metrics),
-    )
+if TYPE_CHECKING:
+    from server.runs.models import Run, RunResult
 
 
 def _result(session: Session, run: Run) -> RunResult:
-    result = session.get(RunResult, run.id)
+    result = runs.result_of(session, run.id)
     if result is None:
         raise NotFound(f"run {run.id} has no result yet (it is {run.state})")
     return result
@@ -39,9 +33,9 @@ def _result(session: Session, run: Run) -> RunResult:
 
 def run_report(session: Session, run_id: int) -> dict[str, Any]:
     """The stored report with the run's state, timestamps and traceability."""
-    run = get_run(session, run_id)
+    run = runs.get_run(session, run_id)
     result = _result(session, run)
-    read = run_read(run, result=True)
+    read = runs.to_read(run, result=True)
     return {
         "run": read.model_dump(mode="json"),
         "traceability": read.traceability.model_dump(mode="json"),
@@ -52,21 +46,29 @@ def run_report(session: Session, run_id: int) -> dict[str, Any]:
 
 
 def run_recording(session: Session, run_id: int) -> tuple[Run, RunRecording]:
-    run = get_run(session, run_id)
+    run = runs.get_run(session, run_id)
     return run, RunRecording.from_npz_bytes(_result(session, run).recording_npz)
 
 
+def run_channels(session: Session, run_id: int, format: str) -> Download:
+    """The run's recorded channels as CSV (streamed) or RPC III."""
+    run, recording = run_recording(session, run_id)
+    if format == "csv":
+        return Download(recording_csv(recording), "text/csv", f"run-{run.id}.csv")
+    path = recording_rpc3(recording)
+    try:
+        data = path.read_bytes()
+    finally:
+        path.unlink(missing_ok=True)
+    return Download(data, "application/octet-stream", f"run-{run.id}.rsp")
+
+
 def campaign_report(session: Session, campaign_id: int) -> dict[str, Any]:
-    campaign = get_campaign(session, campaign_id)
-    read = campaign_read(session, campaign)
-    runs = session.execute(select(Run).where(Run.campaign_id == campaign.id).order_by(Run.id)).scalars().all()
-    results = {
-        run_id: summary
-        for run_id, summary in session.execute(
-            select(RunResult.run_id, RunResult.summary).where(RunResult.run_id.in_([run.id for run in runs]))
-        ).all()
-    }
-    positions = {b.id: b.position for b in scheduler.blocks_of(session, campaign.id)}
+    campaign = campaigns.get_campaign(session, campaign_id)
+    read = campaigns.to_read(session, campaign)
+    run_rows = runs.runs_of_campaign(session, campaign.id)
+    results = runs.results_of(session, [run.id for run in run_rows])
+    positions = campaigns.block_positions(session, campaign.id)
     summaries = [
         RunSummary(
             run_id=run.id,
@@ -77,8 +79,8 @@ def campaign_report(session: Session, campaign_id: int) -> dict[str, Any]:
             terminal_reason=run.terminal_reason,
             started_at=run.started_at,
             finished_at=run.finished_at,
-            summary=results.get(run.id),
+            summary=results[run.id].summary if run.id in results else None,
         )
-        for run in runs
+        for run in run_rows
     ]
     return json_safe({"campaign": read.model_dump(mode="json"), **build_campaign_report(summaries)})

@@ -9,9 +9,10 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from roadlab_core.errors import InvalidInput
+from roadlab_core.rig_description import DEFAULTS, plant_problems
+from roadlab_core.signal.envelope import Hydraulics, plant_keys
 from server.ids import Text, refuse_nul
-from server.rigs.plant_options import plant_problems
-from server.signal.envelope import Hydraulics
 
 _HYDRAULICS = Hydraulics()
 RigKind = Literal["sim", "udp"]
@@ -33,6 +34,12 @@ class RigGeometry(BaseModel):
     mid_stroke_m: float = Field(default=0.0625, ge=0, description="actuator position of reference zero [m]")
     piston_diameter_m: float = Field(default=0.080, gt=0, le=1.0, description="bore [m]")
     rod_diameter_m: float = Field(default=0.056, gt=0, le=1.0, description="rod diameter [m]")
+    double_rod: bool = Field(
+        default=bool(DEFAULTS["double_rod"]),
+        description="cylinder type: false = single-rod differential (chamber A the full bore, B the annulus), "
+        "true = double-rod (both chambers the annulus); a udp rig's controllers are derived from it "
+        "(default: the simulated rig's default cylinder)",
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> RigGeometry:
@@ -46,13 +53,21 @@ class RigGeometry(BaseModel):
     def annulus_area_m2(self) -> float:
         return math.pi / 4.0 * (self.piston_diameter_m**2 - self.rod_diameter_m**2)
 
+    def plant_keys(self) -> dict[str, PlantValue]:
+        """The plant parameters this geometry states (the cylinder), for a udp rig's derived limits."""
+        cap = math.pi / 4.0 * self.piston_diameter_m**2
+        return {"double_rod": self.double_rod, "area_a_m2": cap, "area_b_m2": self.annulus_area_m2}
+
 
 class RigLimits(BaseModel):
     """Software safety envelope of a rig (the worker's supervisor enforces it; it never replaces
     the rig's hardware interlocks). Velocity and acceleration defaults are the ones the
-    references are shaped to (`server.signal.envelope.Hydraulics`: 60 l/min D661-class valve at
-    the 2/3 p_s design load over the cap-side area, 0.199 m/s; half the annulus force over the
-    moving mass, 304 m/s^2). Pressure: 210 bar supply plus 10 % for inertial peaks."""
+    references are shaped to (`roadlab_core.signal.envelope.Hydraulics`: the 60 l/min D661-class
+    valve fully open on the default plant, the slower direction less a 25 % command reserve: 0.496
+    m/s on today's default double-rod cylinder, 0.244 m/s on the paper's differential one; half the
+    annulus force at 2/3 p_s over the moving mass, 260 m/s^2). A sim rig created with a `plant`
+    gets both from its plant unless given (`sim_limits`). Pressure: 210 bar supply plus 10 % for
+    inertial peaks."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -150,7 +165,7 @@ class RigCreate(BaseModel):
     plant: PlantFields = Field(
         default=None,
         description="sim only: true plant parameters for the simulator (SI): fields of "
-        "rig_worker.plant.params.PlantParams, each within its physical range (server/rigs/plant_options.py)",
+        "rig_worker.plant.params.PlantParams, each within its physical range (roadlab_core/rig_description.py)",
     )
     imperfections: ImperfectionOptions = Field(
         default=None,
@@ -173,13 +188,31 @@ class RigCreate(BaseModel):
                 raise ValueError("a udp rig needs link_address (host:port)")
             if self.plant or self.imperfections:
                 raise ValueError("plant and imperfections apply to sim rigs only")
+            # the velocity/acceleration defaults of the cylinder the geometry describes (its areas and type)
+            self.limits = sim_limits(self.limits, self.geometry.plant_keys())
         else:
             if self.link_address:
                 raise ValueError("link_address applies to udp rigs only")
             self.plant = dict(self.plant or {})
             self.imperfections = dict(self.imperfections or {})
+            self.limits = sim_limits(self.limits, plant_keys(self.plant, self.imperfections))
         check_envelope(self.geometry, self.limits)
         return self
+
+
+def sim_limits(limits: RigLimits, plant: dict[str, PlantValue]) -> RigLimits:
+    """A sim rig's velocity and acceleration limits, where not given, derived from ITS plant
+    (`Hydraulics.from_plant`: the valve, supply, areas and loads the simulator uses), so the
+    references the server shapes for the rig are the ones `roadlab simulate --plant ...` shapes."""
+    missing = {"max_velocity_m_s", "max_acceleration_m_s2"} - limits.model_fields_set
+    if not missing or not plant:
+        return limits
+    try:
+        hyd = Hydraulics.from_plant(plant)
+        derived = {name: getattr(hyd, name) for name in missing}
+    except InvalidInput as exc:
+        raise ValueError(str(exc)) from None
+    return limits.model_copy(update=derived)
 
 
 def check_envelope(geometry: RigGeometry, limits: RigLimits) -> None:
@@ -225,6 +258,16 @@ class RigRead(BaseModel):
     created_at: datetime
     updated_at: datetime
     utilisation: RigUtilisation | None = None
+    limits_version: int = Field(default=1, description="version of `limits`; every change is a new one")
+    limits_set_by: str | None = Field(default=None, description="who set this version of the limits")
+    limits_set_at: datetime | None = None
+
+
+class RigLimitVersionRead(BaseModel):
+    version: int
+    limits: RigLimits
+    set_by: str
+    set_at: datetime
 
 
 class RigList(BaseModel):

@@ -49,7 +49,7 @@ class ReferencePeaks:
 
     @classmethod
     def from_usage(cls, usage: dict[str, Any]) -> ReferencePeaks:
-        """From a stored `server.signal.reference.ReferenceUsage.to_dict()` (peaks on a dense grid)."""
+        """From a stored `roadlab_core.signal.reference.ReferenceUsage.to_dict()` (peaks on a dense grid)."""
         try:
             return cls(
                 x_min_m=np.asarray(usage["x_min_m"], dtype=float),

@@ -24,7 +24,7 @@ from server.db import Base, UTCDateTime, utcnow
 RUN_STATES = ("queued", "claimed", "running", "completed", "failed", "aborted", "interrupted")
 ACTIVE_STATES = ("claimed", "running")
 TERMINAL_STATES = ("completed", "failed", "aborted", "interrupted")
-CONTROLLER_KINDS = ("adaptive", "backstepping", "pid")
+CONTROLLER_KINDS = ("adaptive", "backstepping", "pid", "pid-dp")
 
 
 def _in(values: tuple[str, ...]) -> str:
@@ -90,6 +90,10 @@ class Run(Base):
     rear_fit_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     recording_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     server_version: Mapped[str] = mapped_column(String(100))
+    # which version of the rig's limits `limits` was made from, who set that version, who queued the run
+    limits_version: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    limits_set_by: Mapped[str | None] = mapped_column(String(300), nullable=True)
+    created_by: Mapped[str | None] = mapped_column(String(300), nullable=True)
     worker_software_version: Mapped[str | None] = mapped_column(String(100), nullable=True)
 
 
@@ -109,4 +113,6 @@ class RunResult(Base):
     recording_sha256: Mapped[str] = mapped_column(String(64))
     report: Mapped[dict[str, Any]] = mapped_column(JSON, deferred=True)
     summary: Mapped[dict[str, Any]] = mapped_column(JSON)  # Table 3 + final estimates, for campaign reports
+    # damage at the default count settings (server/fatigue/compute.py), None until first counted
+    damage: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
     uploaded_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

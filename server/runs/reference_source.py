@@ -1,16 +1,15 @@
-"""What runs need to know about a stored rig reference (`rig_references`): duration, envelope usage
-(peaks, checked against the rig) and traceability (fit, recording). The only place runs read it."""
+"""What runs need to know about a stored rig reference: duration, envelope usage (peaks, checked
+against the rig) and traceability (fit, recording), asked of the references and fits services.
+The only place runs read a reference."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.errors import NotFound
-from server.fits.models import Fit
-from server.references.models import RigReference
+from server.fits import service as fits
+from server.references import service as references
 from server.runs.limits import ReferencePeaks
 
 
@@ -18,7 +17,7 @@ from server.runs.limits import ReferencePeaks
 class ReferenceInfo:
     reference_id: int
     duration_s: float  # fade-in start to fade-out end [s]
-    peaks: ReferencePeaks  # from the usage record H3 computed on a dense grid when shaping
+    peaks: ReferencePeaks  # from the usage record the reference shaping computed on a dense grid
     fit_id: int | None  # the front fit (None for uploaded displacement tables)
     rear_fit_id: int | None  # the rear fit when it differs from the front's (None for a delayed front)
     recording_id: int | None  # the recording the (front) fit came from
@@ -26,15 +25,9 @@ class ReferenceInfo:
 
 def load_reference(session: Session, reference_id: int) -> ReferenceInfo:
     """NotFound (404) if there is no such reference; BadInput if its usage record is unusable."""
-    ref = session.get(RigReference, reference_id)
-    if ref is None:
-        raise NotFound(f"reference {reference_id} not found")
+    ref = references.get_reference(session, reference_id)
     fit_id = ref.front_fit_id if ref.front_fit_id is not None else ref.rear_fit_id
-    recording_id = (
-        session.execute(select(Fit.recording_id).where(Fit.id == fit_id)).scalar_one_or_none()
-        if fit_id is not None
-        else None
-    )
+    recording_id = fits.get_fit(session, fit_id).recording_id if fit_id is not None else None
     return ReferenceInfo(
         reference_id=ref.id,
         duration_s=float(ref.duration_s),

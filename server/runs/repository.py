@@ -2,23 +2,28 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from datetime import datetime
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
-from sqlalchemy import Integer, String, Update, bindparam, exists, func, or_, select, update
+from sqlalchemy import Integer, String, Update, bindparam, column, exists, func, or_, select, table, update
 from sqlalchemy.orm import Session, aliased
 
-from server.campaigns.models import Campaign
 from server.db import UTCDateTime
-from server.rigs.models import Rig
-from server.runs.models import ACTIVE_STATES, Run
+from server.kit import repository as kit
+from server.kit.repository import is_postgres
+from server.runs.models import ACTIVE_STATES, Run, RunResult
+
+if TYPE_CHECKING:
+    from server.rigs.models import Rig
 
 LEASE_EXPIRED_REASON = "lease expired (worker lost)"
 
-
-def _is_postgres(session: Session) -> bool:
-    return session.get_bind().dialect.name == "postgresql"
+# The claim is one statement, so it reads a campaign's state itself (a paused campaign's runs
+# are held); by table name, so runs do not import the campaigns domain that builds on them.
+_campaigns = table("campaigns", column("id", Integer()), column("state", String()))
 
 
 def rig_has_active_run(session: Session, rig_id: int) -> bool:
@@ -37,14 +42,11 @@ def claim_next_run(
     the transaction already holds the database write lock (BEGIN IMMEDIATE). Order: priority
     (high first), then fair share (the campaign with the fewest runs in flight on this rig;
     stand-alone runs count as one group), then age. A udp rig serves one run at a time: its
-    row is locked first so two claimers cannot both find it free.
+    row is locked first (by the caller: `rigs.service.lock_rig`) so two claimers cannot both find it free.
     """
-    postgres = _is_postgres(session)
-    if rig.kind == "udp":
-        if postgres:
-            session.execute(select(Rig.id).where(Rig.id == rig.id).with_for_update())
-        if rig_has_active_run(session, rig.id):
-            return None
+    postgres = is_postgres(session)
+    if rig.kind == "udp" and rig_has_active_run(session, rig.id):  # the caller locked the rig's row
+        return None
     params = {
         "p_rig_id": rig.id,
         "p_now": now,
@@ -73,7 +75,7 @@ def _claim_statement(postgres: bool) -> Update:
         .correlate(Run)
         .scalar_subquery()
     )
-    campaign_active = exists().where(Campaign.id == Run.campaign_id, Campaign.state == "active")
+    campaign_active = exists().where(_campaigns.c.id == Run.campaign_id, _campaigns.c.state == "active")
     candidate = (
         select(Run.id)
         .where(
@@ -110,7 +112,7 @@ def interrupt_expired_leases(session: Session, now: datetime) -> list[int]:
     several reapers (server processes, claims) run at once each row goes to exactly one of
     them and none waits for (or deadlocks with) another.
     """
-    return list(session.execute(_reap_statement(_is_postgres(session)), {"p_now": now}).scalars())
+    return list(session.execute(_reap_statement(is_postgres(session)), {"p_now": now}).scalars())
 
 
 @lru_cache(maxsize=2)
@@ -147,10 +149,7 @@ def extend_active_leases(session: Session, until: datetime) -> list[int]:
 
 
 def get_run(session: Session, run_id: int, *, for_update: bool = False) -> Run | None:
-    stmt = select(Run).where(Run.id == run_id).execution_options(populate_existing=True)
-    if for_update and _is_postgres(session):
-        stmt = stmt.with_for_update()
-    return session.execute(stmt).scalar_one_or_none()
+    return kit.get(session, Run, run_id, for_update=for_update)
 
 
 def list_runs(
@@ -162,49 +161,109 @@ def list_runs(
     offset: int,
     limit: int,
 ) -> tuple[Sequence[Run], int]:
-    conditions = []
+    stmt = select(Run)
     if state is not None:
-        conditions.append(Run.state == state)
+        stmt = stmt.where(Run.state == state)
     if rig_id is not None:
-        conditions.append(Run.rig_id == rig_id)
+        stmt = stmt.where(Run.rig_id == rig_id)
     if campaign_id is not None:
-        conditions.append(Run.campaign_id == campaign_id)
-    total = session.execute(select(func.count()).select_from(Run).where(*conditions)).scalar_one()
-    rows = (
-        session.execute(select(Run).where(*conditions).order_by(Run.id.desc()).offset(offset).limit(limit))
+        stmt = stmt.where(Run.campaign_id == campaign_id)
+    return kit.page(session, stmt, order_by=Run.id.desc(), offset=offset, limit=limit)
+
+
+def add(session: Session, row: Run | RunResult) -> None:
+    kit.add(session, row)
+
+
+def result_of(session: Session, run_id: int) -> RunResult | None:
+    return session.get(RunResult, run_id)
+
+
+def with_result(session: Session, run_ids: Sequence[int]) -> set[int]:
+    """Those of `run_ids` that have an accepted result."""
+    if not run_ids:
+        return set()
+    return set(session.execute(select(RunResult.run_id).where(RunResult.run_id.in_(run_ids))).scalars())
+
+
+def results_of(session: Session, run_ids: Sequence[int]) -> dict[int, RunResult]:
+    if not run_ids:
+        return {}
+    rows = session.execute(select(RunResult).where(RunResult.run_id.in_(run_ids))).scalars()
+    return {r.run_id: r for r in rows}
+
+
+def completed_per_block(session: Session, campaign_id: int) -> Counter[int]:
+    """Completed runs of a campaign per block id."""
+    rows = session.execute(
+        select(Run.block_id, func.count())
+        .where(Run.campaign_id == campaign_id, Run.state == "completed")
+        .group_by(Run.block_id)
+    ).all()
+    return Counter({int(block_id): int(n) for block_id, n in rows if block_id is not None})
+
+
+def pending_run_of_campaign(session: Session, campaign_id: int) -> Run | None:
+    """The campaign's oldest run that is queued, claimed or running."""
+    return (
+        session.execute(
+            select(Run)
+            .where(Run.campaign_id == campaign_id, Run.state.in_(("queued", *ACTIVE_STATES)))
+            .order_by(Run.id)
+            .limit(1)
+        )
         .scalars()
-        .all()
+        .first()
     )
-    return rows, int(total)
 
 
 def runs_of_campaign(session: Session, campaign_id: int) -> Sequence[Run]:
     return session.execute(select(Run).where(Run.campaign_id == campaign_id).order_by(Run.id)).scalars().all()
 
 
-def active_runs_of_rig(session: Session, rig_id: int) -> Sequence[Run]:
-    return (
-        session.execute(
-            select(Run).where(Run.rig_id == rig_id, Run.state.in_(ACTIVE_STATES)).order_by(Run.id)
-        )
-        .scalars()
-        .all()
-    )
-
-
-def count_runs(session: Session, rig_id: int, state: str) -> int:
-    return int(
-        session.execute(
-            select(func.count()).select_from(Run).where(Run.rig_id == rig_id, Run.state == state)
-        ).scalar_one()
-    )
-
-
-def finished_run_spans(session: Session, rig_id: int) -> Sequence[tuple[datetime, datetime]]:
-    """(started_at, finished_at) of every run on the rig that started and finished."""
+def active_run_ids_of_rigs(session: Session, rig_ids: Sequence[int]) -> dict[int, list[int]]:
+    """Claimed or running runs of each rig, oldest first (rigs without any are absent)."""
+    out: dict[int, list[int]] = {}
+    if not rig_ids:
+        return out
     rows = session.execute(
-        select(Run.started_at, Run.finished_at).where(
-            Run.rig_id == rig_id, Run.started_at.is_not(None), Run.finished_at.is_not(None)
+        select(Run.rig_id, Run.id)
+        .where(Run.rig_id.in_(rig_ids), Run.state.in_(ACTIVE_STATES))
+        .order_by(Run.rig_id, Run.id)
+    ).all()
+    for rig_id, run_id in rows:
+        out.setdefault(rig_id, []).append(run_id)
+    return out
+
+
+def count_runs_of_rigs(
+    session: Session, rig_ids: Sequence[int], states: Sequence[str]
+) -> Counter[tuple[int, str]]:
+    """How many runs of each rig are in each of `states`: one grouped query for a page of rigs."""
+    counts: Counter[tuple[int, str]] = Counter()
+    if not rig_ids:
+        return counts
+    rows = session.execute(
+        select(Run.rig_id, Run.state, func.count())
+        .where(Run.rig_id.in_(rig_ids), Run.state.in_(states))
+        .group_by(Run.rig_id, Run.state)
+    ).all()
+    for rig_id, state, n in rows:
+        counts[(rig_id, state)] = int(n)
+    return counts
+
+
+def run_seconds_of_rigs(session: Session, rig_ids: Sequence[int]) -> dict[int, float]:
+    """Sum of started -> finished over each rig's runs that started and finished [s]."""
+    out: dict[int, float] = {}
+    if not rig_ids:
+        return out
+    rows = session.execute(
+        select(Run.rig_id, Run.started_at, Run.finished_at).where(
+            Run.rig_id.in_(rig_ids), Run.started_at.is_not(None), Run.finished_at.is_not(None)
         )
     ).all()
-    return [(r[0], r[1]) for r in rows if r[0] is not None and r[1] is not None]
+    for rig_id, started, finished in rows:
+        if started is not None and finished is not None:
+            out[rig_id] = out.get(rig_id, 0.0) + (finished - started).total_seconds()
+    return out

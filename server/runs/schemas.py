@@ -11,7 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from server.ids import BodyId
 from server.rigs.schemas import RigLimitOverrides, RigLimits
 
-ControllerKind = Literal["adaptive", "backstepping", "pid"]
+ControllerKind = Literal["adaptive", "backstepping", "pid", "pid-dp"]
 RunState = Literal["queued", "claimed", "running", "completed", "failed", "aborted", "interrupted"]
 
 
@@ -27,7 +27,9 @@ class ControllerSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    kind: ControllerKind = "adaptive"
+    # the best on held-out rigs of the presets stable with the required margin (valve gain x1.5 and
+    # one extra tick of delay): docs/simulation.md, benchmarks/robustness.py
+    kind: ControllerKind = "backstepping"
     gains: dict[str, float] = Field(default_factory=dict)
 
     _gains = field_validator("gains")(_finite_gains)
@@ -85,6 +87,11 @@ class RunTraceability(BaseModel):
     server_version: str
     worker_software_version: str | None
     worker_id: int | None
+    limits_version: int | None = Field(
+        default=None, description="the rig's limits version `limits` came from"
+    )
+    limits_set_by: str | None = Field(default=None, description="who set that version of the rig's limits")
+    created_by: str | None = Field(default=None, description="who queued the run (and its limit overrides)")
 
 
 class RunRead(BaseModel):

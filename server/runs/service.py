@@ -1,17 +1,25 @@
-"""Run logic: create (with the envelope pre-check), read, abort, and what follows a terminal state."""
+"""Run logic: create (with the envelope pre-check), read, abort, and what follows a terminal state.
+
+Domains that build on runs (campaigns) hear of a run reaching a terminal state through
+`on_terminal`, a hook they register at app start: runs never import them.
+"""
 
 from __future__ import annotations
 
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from datetime import datetime, timedelta
+from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server import __version__
+from roadlab_core import __version__
+from server.auth.principal import Principal
 from server.config import get_settings
 from server.db import utcnow
-from server.errors import BadInput, NotFound
-from server.rigs.models import Rig
+from server.errors import BadInput, Forbidden, NotFound
+from server.rigs import service as rigs
 from server.rigs.schemas import RigGeometry, RigLimitOverrides, RigLimits
 from server.rigs.service import get_rig
 from server.runs import repository
@@ -28,6 +36,9 @@ from server.runs.schemas import (
     RunTimestamps,
     RunTraceability,
 )
+
+if TYPE_CHECKING:
+    from server.rigs.models import Rig
 
 
 def checked_limits(rig: Rig, reference: ReferenceInfo, overrides: RigLimitOverrides) -> RigLimits:
@@ -53,9 +64,12 @@ def new_run(
     campaign_id: int | None = None,
     block_id: int | None = None,
     repetition: int | None = None,
+    created_by: str | None = None,
 ) -> Run:
-    """Validate and add a queued run (flushed, so it has an id)."""
+    """Validate and add a queued run (flushed, so it has an id). It records the rig's limits version
+    and who set it, and who queued it (whose per-run overrides tightened them)."""
     limits = checked_limits(rig, reference, overrides)
+    version = rigs.limit_version_of(session, rig)
     run = Run(
         rig_id=rig.id,
         reference_id=reference.reference_id,
@@ -77,14 +91,27 @@ def new_run(
         rear_fit_id=reference.rear_fit_id,
         recording_id=reference.recording_id,
         server_version=__version__,
+        limits_version=rig.limits_version,
+        limits_set_by=version.set_by if version else None,
+        created_by=created_by,
     )
     session.add(run)
     session.flush()
     return run
 
 
-def create_run(session: Session, body: RunCreate) -> Run:
+def may_start_runs_on(actor: Principal, rig: Rig) -> None:
+    """Only operators start runs on a physical rig (engineers: simulated rigs); 403 otherwise."""
+    if rig.kind != "sim" and not actor.at_least("operator"):
+        raise Forbidden(
+            f"rig {rig.name!r} is a physical ({rig.kind}) rig: only an operator may start runs on it"
+            f" ({actor.user_name} is {actor.role})"
+        )
+
+
+def create_run(session: Session, body: RunCreate, actor: Principal) -> Run:
     rig = get_rig(session, body.rig_id)
+    may_start_runs_on(actor, rig)
     reference = load_reference(session, body.reference_id)
     return new_run(
         session,
@@ -94,6 +121,7 @@ def create_run(session: Session, body: RunCreate) -> Run:
         overrides=body.limits,
         priority=body.priority,
         not_before=body.not_before,
+        created_by=actor.label,
     )
 
 
@@ -105,7 +133,84 @@ def get_run(session: Session, run_id: int, *, for_update: bool = False) -> Run:
 
 
 def has_result(session: Session, run_id: int) -> bool:
-    return session.execute(select(RunResult.run_id).where(RunResult.run_id == run_id)).first() is not None
+    return repository.result_of(session, run_id) is not None
+
+
+def result_of(session: Session, run_id: int) -> RunResult | None:
+    """The run's accepted result, or None."""
+    return repository.result_of(session, run_id)
+
+
+def results_of(session: Session, run_ids: Sequence[int]) -> dict[int, RunResult]:
+    return repository.results_of(session, run_ids)
+
+
+def add_result(session: Session, **fields: Any) -> RunResult:
+    """Store a run's accepted result (the `RunResult` columns as keywords)."""
+    result = RunResult(**fields)
+    repository.add(session, result)
+    return result
+
+
+def claim_next_run(
+    session: Session, rig: Rig, *, worker_id: int, lease_token: str, now: datetime, lease_expires_at: datetime
+) -> int | None:
+    """Atomically lease the rig's best claimable queued run to `worker_id`; its id, or None."""
+    if rig.kind == "udp":  # one run at a time: concurrent claimers queue on the rig's row
+        rigs.lock_rig(session, rig.id)
+    return repository.claim_next_run(
+        session, rig, worker_id=worker_id, lease_token=lease_token, now=now, lease_expires_at=lease_expires_at
+    )
+
+
+@dataclass(frozen=True)
+class RigActivity:
+    """What the runs of one rig amount to, for its utilisation."""
+
+    active_run_ids: tuple[int, ...]  # claimed or running, oldest first
+    queued_runs: int
+    completed_runs: int
+    run_hours: float  # sum of started -> finished over finished runs [h]
+
+
+def rig_activities(session: Session, rig_ids: Sequence[int]) -> dict[int, RigActivity]:
+    """The activity of each rig in `rig_ids`, in a fixed number of queries (not a few per rig)."""
+    active = repository.active_run_ids_of_rigs(session, rig_ids)
+    counts = repository.count_runs_of_rigs(session, rig_ids, ("queued", "completed"))
+    seconds = repository.run_seconds_of_rigs(session, rig_ids)
+    return {
+        rig_id: RigActivity(
+            active_run_ids=tuple(active.get(rig_id, ())),
+            queued_runs=counts[(rig_id, "queued")],
+            completed_runs=counts[(rig_id, "completed")],
+            run_hours=seconds.get(rig_id, 0.0) / 3600.0,
+        )
+        for rig_id in rig_ids
+    }
+
+
+def runs_of_campaign(session: Session, campaign_id: int) -> Sequence[Run]:
+    return repository.runs_of_campaign(session, campaign_id)
+
+
+def completed_per_block(session: Session, campaign_id: int) -> Counter[int]:
+    return repository.completed_per_block(session, campaign_id)
+
+
+def pending_run_of_campaign(session: Session, campaign_id: int) -> Run | None:
+    return repository.pending_run_of_campaign(session, campaign_id)
+
+
+def abort_queued(run: Run, now: datetime, reason: str) -> None:
+    """End a queued run `aborted` (no retry, no listeners: the caller decides what follows)."""
+    transition(run, "aborted", now, reason)
+
+
+def request_abort(run: Run, now: datetime) -> None:
+    """Flag a claimed/running run: its worker fades out and uploads `aborted`."""
+    if not run.abort_requested:
+        run.abort_requested = True
+        run.abort_requested_at = now
 
 
 def to_read(run: Run, *, result: bool) -> RunRead:
@@ -149,6 +254,9 @@ def to_read(run: Run, *, result: bool) -> RunRead:
             gains=controller.gains,
             limits=limits,
             server_version=run.server_version,
+            limits_version=run.limits_version,
+            limits_set_by=run.limits_set_by,
+            created_by=run.created_by,
             worker_software_version=run.worker_software_version,
             worker_id=run.worker_id,
         ),
@@ -173,12 +281,7 @@ def list_runs(
     rows, total = repository.list_runs(
         session, state=state, rig_id=rig_id, campaign_id=campaign_id, offset=offset, limit=limit
     )
-    with_result = {
-        r
-        for (r,) in session.execute(
-            select(RunResult.run_id).where(RunResult.run_id.in_([run.id for run in rows]))
-        ).all()
-    }
+    with_result = repository.with_result(session, [run.id for run in rows])
     items = [to_read(run, result=run.id in with_result) for run in rows]
     return RunList(items=items, total=total, offset=offset, limit=limit)
 
@@ -193,8 +296,7 @@ def abort_run(session: Session, run_id: int, reason: str = "aborted by operator"
         after_terminal(session, run, now)
     elif run.state in ACTIVE_STATES:
         if not run.abort_requested:
-            run.abort_requested = True
-            run.abort_requested_at = now
+            request_abort(run, now)
             session.flush()
     else:
         transition(run, "aborted", now, reason)  # raises the 409 naming the terminal state
@@ -214,6 +316,9 @@ _RUN_SPEC_COLUMNS = (
     "fit_id",
     "rear_fit_id",
     "recording_id",
+    "limits_version",
+    "limits_set_by",
+    "created_by",
 )
 
 
@@ -251,13 +356,22 @@ def retry_of(session: Session, run: Run, now: datetime) -> Run | None:
     return retry
 
 
-def after_terminal(session: Session, run: Run, now: datetime) -> Run | None:
-    """Retry policy and campaign scheduling after `run` reached a terminal state; the retry, if any."""
-    from server.campaigns.scheduler import on_run_terminal  # campaigns build on runs
+TerminalListener = Callable[[Session, Run, Run | None, datetime], None]
+"""Called as listener(session, run, retry or None, now) once per run reaching a terminal state."""
 
+_terminal_listeners: dict[str, TerminalListener] = {}
+
+
+def on_terminal(name: str, listener: TerminalListener) -> None:
+    """Register (or replace) the listener called `name`; campaigns register theirs at app start."""
+    _terminal_listeners[name] = listener
+
+
+def after_terminal(session: Session, run: Run, now: datetime) -> Run | None:
+    """Retry policy, then the registered listeners, after `run` reached a terminal state; the retry, if any."""
     retry = retry_of(session, run, now) if run.state == "interrupted" else None
-    if run.campaign_id is not None:
-        on_run_terminal(session, run, retry, now)
+    for listener in _terminal_listeners.values():
+        listener(session, run, retry, now)
     session.flush()
     return retry
 
@@ -269,3 +383,15 @@ def reap_expired_leases(session: Session, now: datetime | None = None) -> list[i
     for run_id in ids:
         after_terminal(session, get_run(session, run_id), now)
     return ids
+
+
+# ---- the routes' use cases (each returns what the route answers) ------------------------------------
+
+
+def create(session: Session, body: RunCreate, actor: Principal) -> RunRead:
+    return to_read(create_run(session, body, actor), result=False)
+
+
+def abort(session: Session, run_id: int) -> RunRead:
+    run = abort_run(session, run_id)
+    return to_read(run, result=has_result(session, run.id))

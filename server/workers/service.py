@@ -6,29 +6,31 @@ import hashlib
 import io
 import secrets
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
+from typing import TYPE_CHECKING
 
 import numpy as np
-from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.exc import ObjectDeletedError, StaleDataError
 
+from roadlab_core.errors import TooLarge as CoreTooLarge
+from roadlab_core.json_safe import json_safe
+from roadlab_core.loop_rate import LOOP_RATE_HZ
+from roadlab_core.wire.run_recording import RunRecording
+from server.auth.principal import Principal
 from server.config import get_settings
 from server.db import utcnow
-from server.errors import BadInput, Conflict, LeaseLost, NotFound
-from server.reports.run_report import json_safe
-from server.rigs.models import Rig
-from server.rigs.schemas import RigCreate
-from server.rigs.service import create_rig
-from server.rigs.service import to_read as rig_read
-from server.runs import repository as run_repository
-from server.runs.lifecycle import transition
-from server.runs.models import ACTIVE_STATES, Run, RunResult
-from server.runs.schemas import ControllerSpec, RunProgress
-from server.runs.service import after_terminal, get_run, reap_expired_leases
-from server.runs.service import to_read as run_read
-from server.signal.run_recording import RunRecording
+from server.errors import BadInput, Conflict, Forbidden, LeaseLost, NotFound, TooLarge
+from server.reports.run_report import build_run_report
+from server.rigs import service as rigs
+from server.rigs.schemas import RigCreate, RigUtilisation
+from server.runs import service as runs
+from server.runs.models import ACTIVE_STATES, Run
+from server.runs.schemas import ControllerSpec, RunProgress, RunRead
+from server.workers import repository
 from server.workers.models import Worker
 from server.workers.schemas import (
     ClaimResponse,
@@ -39,21 +41,21 @@ from server.workers.schemas import (
     WorkerRegistered,
 )
 
-REFERENCE_RATE_HZ = 1000  # the loop rate the worker downloads the reference at [Hz]
+if TYPE_CHECKING:
+    from server.rigs.models import Rig
+
+REFERENCE_RATE_HZ = int(LOOP_RATE_HZ)  # the worker downloads the reference at its loop rate [Hz]
+RECENT_WORKER_S = 60.0  # a worker seen within this time counts as present [s]
 
 
 def _lease_until(now: datetime) -> datetime:
     return now + timedelta(seconds=get_settings().lease_seconds)
 
 
-def _rig_by_name(session: Session, name: str) -> Rig | None:
-    return session.execute(select(Rig).where(Rig.name == name)).scalar_one_or_none()
-
-
 def register(session: Session, body: WorkerRegister) -> WorkerRegistered:
     """A worker for `rig_name`; an unknown simulated rig is created with default geometry and plant."""
     name = body.rig_name.strip()
-    rig = _rig_by_name(session, name)
+    rig = rigs.rig_by_name(session, name)
     if rig is None:
         if body.rig_kind != "sim":
             raise NotFound(
@@ -61,14 +63,14 @@ def register(session: Session, body: WorkerRegister) -> WorkerRegistered:
             )
         try:
             with session.begin_nested():  # another worker may be creating the same rig right now
-                rig = create_rig(
+                rig = rigs.create_rig(
                     session,
                     RigCreate.model_validate(
                         {"name": name, "kind": "sim", "description": "created by a worker"}
                     ),
                 )
         except (IntegrityError, Conflict):
-            rig = _rig_by_name(session, name)
+            rig = rigs.rig_by_name(session, name)
             if rig is None:
                 raise
     if rig.kind != body.rig_kind:
@@ -82,20 +84,37 @@ def register(session: Session, body: WorkerRegister) -> WorkerRegistered:
         registered_at=now,
         last_seen_at=now,
     )
-    session.add(worker)
-    session.flush()
+    repository.add(session, worker)
     settings = get_settings()
     return WorkerRegistered(
         worker_id=worker.id,
         rig_id=rig.id,
-        rig=rig_read(session, rig),
+        rig=rigs.to_read(session, rig),
         lease_seconds=settings.lease_seconds,
         heartbeat_interval_s=settings.heartbeat_interval_s,
     )
 
 
+def check_rig_name(actor: Principal, rig_name: str) -> None:
+    """A worker token acts only for the rig it is bound to."""
+    if actor.rig_name is None or rig_name.strip() != actor.rig_name:
+        raise Forbidden(f"this worker token is for rig {actor.rig_name!r}, not {rig_name.strip()!r}")
+
+
+def check_worker(session: Session, actor: Principal, worker_id: int) -> None:
+    """`worker_id` is registered for the token's rig (404 when it is not registered at all)."""
+    worker = _worker(session, worker_id)
+    check_rig_name(actor, rigs.get_rig(session, worker.rig_id).name)
+
+
+def check_run(session: Session, actor: Principal, run_id: int) -> None:
+    """The run is on the token's rig: a worker never touches another rig's runs."""
+    run = runs.get_run(session, run_id)
+    check_rig_name(actor, rigs.get_rig(session, run.rig_id).name)
+
+
 def _worker(session: Session, worker_id: int) -> Worker:
-    worker = session.get(Worker, worker_id)
+    worker = repository.get(session, worker_id)
     if worker is None:
         raise NotFound(f"worker {worker_id} is not registered (register again)")
     return worker
@@ -104,23 +123,28 @@ def _worker(session: Session, worker_id: int) -> Worker:
 def claim(session: Session, worker_id: int) -> ClaimResponse | None:
     """Lease the next run of the worker's rig, or None when there is nothing to do."""
     worker = _worker(session, worker_id)
-    rig = session.get(Rig, worker.rig_id)
-    assert rig is not None
+    rig = rigs.get_rig(session, worker.rig_id)
     now = utcnow()
     worker.last_seen_at = now
-    reap_expired_leases(session, now)
+    runs.reap_expired_leases(session, now)
     token = secrets.token_hex(16)
     expires = _lease_until(now)
-    run_id = run_repository.claim_next_run(
+    run_id = runs.claim_next_run(
         session, rig, worker_id=worker.id, lease_token=token, now=now, lease_expires_at=expires
     )
     if run_id is None:
         return None
-    run = get_run(session, run_id)
-    run.worker_software_version = worker.software_version
-    session.flush()
+    gone = Conflict(
+        f"run {run_id} was deleted while this worker claimed it; nothing was claimed, claim again"
+    )
+    try:
+        run = runs.get_run(session, run_id)
+        run.worker_software_version = worker.software_version
+        session.flush()
+    except (NotFound, StaleDataError, ObjectDeletedError):
+        raise gone from None  # the request's transaction rolls back: the claim is undone
     return ClaimResponse(
-        run=run_read(run, result=False),
+        run=runs.to_read(run, result=False),
         lease_token=token,
         lease_expires_at=expires,
         reference_samples_url=f"/api/references/{run.reference_id}/samples?rate={REFERENCE_RATE_HZ}&format=npz",
@@ -134,7 +158,7 @@ def claim(session: Session, worker_id: int) -> ClaimResponse | None:
 
 def fenced_run(session: Session, run_id: int, lease_token: str, now: datetime) -> Run:
     """The run, row-locked, if `lease_token` is its current, unexpired lease; else LeaseLost (409)."""
-    run = get_run(session, run_id, for_update=True)
+    run = runs.get_run(session, run_id, for_update=True)
     check_lease(run, lease_token, now)
     return run
 
@@ -153,21 +177,21 @@ def check_lease(run: Run, lease_token: str, now: datetime) -> None:
         raise LeaseLost(f"run {run_id}: lease expired at {run.lease_expires_at}")
 
 
-def start(session: Session, run_id: int, lease_token: str) -> Run:
+def start(session: Session, run_id: int, lease_token: str) -> RunRead:
     now = utcnow()
     run = fenced_run(session, run_id, lease_token, now)
     if run.state == "claimed":
-        transition(run, "running", now)
+        runs.transition(run, "running", now)
     run.lease_expires_at = _lease_until(now)
     run.heartbeat_at = now
     session.flush()
-    return run
+    return runs.to_read(run, result=False)
 
 
 RELEASED_AFTER_ABORT_REASON = "aborted by operator (the worker released the run before it started)"
 
 
-def release(session: Session, run_id: int, lease_token: str) -> Run:
+def release(session: Session, run_id: int, lease_token: str) -> RunRead:
     """Hand a claimed run that never started back to the queue; fenced like start and heartbeat.
 
     Not an attempt: `attempt` stays, no retry row is made, and the run keeps its place in the
@@ -182,13 +206,13 @@ def release(session: Session, run_id: int, lease_token: str) -> Run:
             "(fade out and upload the result instead)"
         )
     if run.abort_requested:
-        transition(run, "aborted", now, RELEASED_AFTER_ABORT_REASON)
+        runs.transition(run, "aborted", now, RELEASED_AFTER_ABORT_REASON)
         session.flush()
-        after_terminal(session, run, now)
-        return run
-    transition(run, "queued", now)
+        runs.after_terminal(session, run, now)
+        return runs.to_read(run, result=False)
+    runs.transition(run, "queued", now)
     session.flush()
-    return run
+    return runs.to_read(run, result=False)
 
 
 def heartbeat(
@@ -201,7 +225,7 @@ def heartbeat(
     if progress is not None:
         run.progress = json_safe(progress.model_dump())
     if run.worker_id is not None:
-        worker = session.get(Worker, run.worker_id)
+        worker = repository.get(session, run.worker_id)
         if worker is not None:
             worker.last_seen_at = now
     session.flush()
@@ -260,25 +284,33 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
     with the same token returns the stored outcome (idempotent); anything else after the run
     ended is 409 and writes nothing.
     """
-    from server.reports.service import compute_run_report  # reports read runs
-
     # All the number crunching before the first statement: on SQLite the transaction holds the
     # database write lock from its first statement, and heartbeats and claims must not wait.
+    # (The damage is counted after the answer, in a child process: `count_run_damage`.)
     digest = hashlib.sha256(upload.recording).hexdigest()
     try:
-        recording = RunRecording.from_npz_bytes(upload.recording)
+        recording = RunRecording.from_npz_bytes(upload.recording, get_settings().max_decoded_bytes)
+    except CoreTooLarge as exc:
+        raise TooLarge(f"recording: {exc}") from None
     except ValueError as exc:
         raise BadInput(f"recording: {exc}") from None
     if upload.meta.status == "completed":
         problem = completed_recording_problem(recording)
         if problem:
             raise BadInput(f"recording: {problem}")
-    report, summary = compute_run_report(recording, upload.meta)
+    meta = upload.meta
+    report, summary = build_run_report(
+        recording,
+        status=meta.status,
+        reason=meta.reason,
+        safety_events=json_safe([e.model_dump() for e in meta.safety_events]),
+        live_metrics=json_safe(meta.live_metrics),
+    )
     stored = upload.recording if _is_deflated_zip(upload.recording) else recording.to_npz_bytes()
 
     now = utcnow()
-    run = get_run(session, run_id, for_update=True)  # serialises concurrent uploads of one run
-    existing = session.get(RunResult, run_id)
+    run = runs.get_run(session, run_id, for_update=True)  # serialises concurrent uploads of one run
+    existing = runs.result_of(session, run_id)
     if existing is not None:
         same = existing.lease_token == upload.meta.lease_token and existing.recording_sha256 == digest
         if same and existing.status == upload.meta.status:
@@ -289,21 +321,20 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
     check_lease(run, upload.meta.lease_token, now)
     if upload.meta.status == "completed" and run.state != "running":
         raise Conflict(f"run {run_id} is {run.state}: a run that never started cannot be completed")
-    session.add(
-        RunResult(
-            run_id=run.id,
-            status=upload.meta.status,
-            reason=upload.meta.reason,
-            lease_token=upload.meta.lease_token,
-            safety_events=json_safe([e.model_dump() for e in upload.meta.safety_events]),
-            live_metrics=json_safe(upload.meta.live_metrics),
-            recording_npz=stored,
-            recording_bytes=len(stored),
-            recording_sha256=digest,
-            report=report,
-            summary=summary,
-            uploaded_at=now,
-        )
+    runs.add_result(
+        session,
+        run_id=run.id,
+        status=upload.meta.status,
+        reason=upload.meta.reason,
+        lease_token=upload.meta.lease_token,
+        safety_events=json_safe([e.model_dump() for e in upload.meta.safety_events]),
+        live_metrics=json_safe(upload.meta.live_metrics),
+        recording_npz=stored,
+        recording_bytes=len(stored),
+        recording_sha256=digest,
+        report=report,
+        summary=summary,
+        uploaded_at=now,
     )
     reason = upload.meta.reason
     if upload.meta.status == "aborted" and not reason:
@@ -312,7 +343,33 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
         reason = "failed (the worker gave no reason)"
     if upload.meta.status == "completed":
         run.progress = {**(run.progress or {}), "fraction": 1.0, "eta_s": 0.0}
-    transition(run, upload.meta.status, now, reason)
+    runs.transition(run, upload.meta.status, now, reason)
     session.flush()
-    after_terminal(session, run, now)
+    runs.after_terminal(session, run, now)
     return ResultAccepted(run_id=run.id, state=run.state, recording_bytes=len(stored), duplicate=False)
+
+
+def rig_utilisations(session: Session, rig_list: Sequence[Rig]) -> dict[int, RigUtilisation]:
+    """Busy/idle, current and queued runs, workers seen recently, run hours of each rig, by rig id
+    (the rigs' utilisation source); a fixed number of queries however many rigs a page holds."""
+    rig_ids = [rig.id for rig in rig_list]
+    activities = runs.rig_activities(session, rig_ids)
+    seen = repository.seen_since(session, rig_ids, utcnow() - timedelta(seconds=RECENT_WORKER_S))
+    out: dict[int, RigUtilisation] = {}
+    for rig_id in rig_ids:
+        activity = activities[rig_id]
+        out[rig_id] = RigUtilisation(
+            busy=bool(activity.active_run_ids),
+            current_run_id=activity.active_run_ids[0] if activity.active_run_ids else None,
+            active_run_ids=list(activity.active_run_ids),
+            queued_runs=activity.queued_runs,
+            workers_seen_recently=seen.get(rig_id, 0),
+            completed_runs=activity.completed_runs,
+            run_hours=activity.run_hours,
+        )
+    return out
+
+
+def install() -> None:
+    """Give rigs their utilisation source (app start)."""
+    rigs.set_utilisation_source(rig_utilisations)

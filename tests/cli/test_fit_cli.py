@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.cli import main
-from server.signal.harmonic import HarmonicSeries
-from server.signal.harmonic_fit import metrics
-from server.signal.preprocess import preprocess
+from roadlab_core.cli import main
+from roadlab_core.signal.harmonic import HarmonicSeries
+from roadlab_core.signal.harmonic_fit import metrics
+from roadlab_core.signal.preprocess import preprocess
 
 ROOT = Path(__file__).resolve().parents[2]
 ROADLAB = ROOT / ".venv" / "bin" / "roadlab"
@@ -33,7 +33,7 @@ def _run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict:
 
 def test_json_contract_in_a_subprocess(rsp: Path) -> None:
     exe = str(ROADLAB) if ROADLAB.exists() else None
-    cmd = [exe] if exe else [sys.executable, "-m", "server.cli"]
+    cmd = [exe] if exe else [sys.executable, "-m", "roadlab_core.cli"]
     args = ["fit", str(rsp), "--channel", LF, "--start", "0", "--end", "10", "--frequencies", "72",
             "--band", "0.5", "25", "--json"]  # fmt: skip
     proc = subprocess.run(cmd + args, capture_output=True, text=True, timeout=120, cwd=ROOT)

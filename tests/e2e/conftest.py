@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from tests.e2e.harness import Api, ServerProcess, WorkerProcess, reference_csv, start_worker
+from tests.e2e.harness import ServerProcess, WorkerProcess, reference_csv, start_worker
 
 
 class Lab:
@@ -16,7 +16,7 @@ class Lab:
 
     def __init__(self, server: ServerProcess) -> None:
         self.server = server
-        self.api = Api(server.url)
+        self.api = server.api()
         self.workers: list[WorkerProcess] = []
         self._rigs = 0
 

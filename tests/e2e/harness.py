@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -17,6 +18,8 @@ from typing import Any
 
 import httpx
 import numpy as np
+
+from roadlab_core.cli import EXIT_WITH_PARENT
 
 REPO = Path(__file__).resolve().parent.parent.parent
 
@@ -43,6 +46,13 @@ def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str, interval
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what} (last: {last!r})")
 
 
+def exit_with_this_process() -> dict[str, str]:
+    """Environment for a `roadlab ...` child that ends when this process dies (roadlab_core.cli), even by
+    SIGKILL: no server, worker or emulator outlives a killed test run. Start the child from the main thread
+    (Linux sends the signal when the thread that started the child ends)."""
+    return {EXIT_WITH_PARENT: str(os.getpid())}
+
+
 @dataclass
 class ServerProcess:
     """`roadlab serve` on 127.0.0.1:<port> with its own SQLite file; restartable on the same port and file."""
@@ -53,6 +63,10 @@ class ServerProcess:
     port: int = field(default_factory=free_port)
     proc: subprocess.Popen[bytes] | None = None
     starts: int = 0
+    admin_name: str = "e2e-admin"
+    admin_password: str = field(default_factory=lambda: secrets.token_urlsafe(12))
+    admin_token: str | None = None  # made with the CLI before the first start
+    worker_tokens: dict[str, str] = field(default_factory=dict)  # rig name -> worker token
 
     @property
     def url(self) -> str:
@@ -70,17 +84,75 @@ class ServerProcess:
                 "ROADLAB_REAPER_INTERVAL_S": "0.25",
                 "ROADLAB_RETRY_BACKOFF_S": "0.5",
                 "PYTHONUNBUFFERED": "1",
+                **exit_with_this_process(),
             }
         )
         env.update(self.env_extra)
         return env
 
+    def cli(self, *args: str, stdin: str | None = None) -> str:
+        """Run `roadlab ARGS` against this server's database; its stdout (AssertionError on failure)."""
+        done = subprocess.run(
+            [sys.executable, "-m", "roadlab_core.cli", *args],
+            cwd=REPO,
+            env=self.env(),
+            input=stdin,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        if done.returncode != 0:
+            raise AssertionError(f"roadlab {' '.join(args)}: exit {done.returncode}: {done.stderr[-2000:]}")
+        return done.stdout
+
+    def create_admin(self) -> str:
+        """The first admin, as a lab would make it (`roadlab user add --password-stdin`), and its API token."""
+        if self.admin_token is None:
+            self.workdir.mkdir(parents=True, exist_ok=True)
+            self.cli(
+                "user",
+                "add",
+                self.admin_name,
+                "--role",
+                "admin",
+                "--password-stdin",
+                stdin=self.admin_password + "\n",
+            )
+            self.admin_token = self.token("--user", self.admin_name, "--name", "e2e harness")
+        return self.admin_token
+
+    def token(self, *args: str) -> str:
+        """`roadlab token create ARGS`: the token, alone on its line."""
+        out = self.cli("token", "create", *args).splitlines()
+        assert len(out) == 1 and out[0].startswith("rl_"), out
+        return out[0]
+
+    def worker_token(self, rig_name: str) -> str:
+        """A worker token bound to `rig_name` (`roadlab token create --rig`), one per rig."""
+        if rig_name not in self.worker_tokens:
+            self.create_admin()
+            self.worker_tokens[rig_name] = self.token("--user", self.admin_name, "--rig", rig_name)
+        return self.worker_tokens[rig_name]
+
+    def api(self) -> Api:
+        return Api(self.url, token=self.create_admin())
+
     def start(self, timeout_s: float = 60.0) -> None:
         self.workdir.mkdir(parents=True, exist_ok=True)
+        self.create_admin()
         self.starts += 1
         log = open(self.workdir / f"server-{self.starts}.log", "wb")  # noqa: SIM115 (owned by the process)
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)],
+            [
+                sys.executable,
+                "-m",
+                "roadlab_core.cli",
+                "serve",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(self.port),
+            ],
             cwd=REPO,
             env=self.env(),
             stdout=log,
@@ -93,7 +165,11 @@ class ServerProcess:
                 raise AssertionError(f"server exited with {self.proc.returncode}: {self.log_tail()}")
             return httpx.get(f"{self.url}/api/health", timeout=1.0).status_code == 200
 
-        wait_for(up, timeout_s, "the server to answer /api/health")
+        try:
+            wait_for(up, timeout_s, "the server to answer /api/health")
+        except BaseException:
+            self.stop(signal.SIGKILL)  # a server that did not come up in time is not left running
+            raise
 
     def stop(self, sig: int = signal.SIGTERM) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -131,17 +207,23 @@ class WorkerProcess:
 
 
 def start_worker(
-    server: ServerProcess, rig_name: str, *extra: str, tag: str = "", env_extra: dict[str, str] | None = None
+    server: ServerProcess,
+    rig_name: str,
+    *extra: str,
+    tag: str = "",
+    env_extra: dict[str, str] | None = None,
+    viser_port: int | None = None,
 ) -> WorkerProcess:
     log_path = server.workdir / f"worker-{rig_name}{tag}-{time.monotonic_ns()}.log"
     log = open(log_path, "wb")  # noqa: SIM115 (owned by the process)
     env = server.env()
+    env["ROADLAB_TOKEN"] = server.worker_token(rig_name)  # from the environment, never an argument
     env.update(env_extra or {})
     proc = subprocess.Popen(
         [
             sys.executable,
             "-m",
-            "server.cli",
+            "roadlab_core.cli",
             "worker",
             "--server",
             server.url,
@@ -149,7 +231,7 @@ def start_worker(
             "sim",
             "--rig-name",
             rig_name,
-            "--no-viser",
+            *(("--viser-port", str(viser_port)) if viser_port else ("--no-viser",)),
             *extra,
         ],
         cwd=REPO,
@@ -164,8 +246,9 @@ def start_worker(
 class Api:
     """Thin JSON helpers over httpx for the tests (raise with the server's detail on errors)."""
 
-    def __init__(self, base_url: str) -> None:
-        self.http = httpx.Client(base_url=base_url, timeout=30.0)
+    def __init__(self, base_url: str, token: str | None = None) -> None:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self.http = httpx.Client(base_url=base_url, timeout=30.0, headers=headers)
 
     def _check(self, resp: httpx.Response) -> Any:
         if resp.status_code >= 400:

@@ -5,20 +5,24 @@ Pure (no web, no database): the API upload, the ``roadlab fit`` CLI and the test
 
 from __future__ import annotations
 
+import dataclasses
 import os
+from collections.abc import Mapping
 from pathlib import PurePath
-from typing import IO
+from typing import IO, Any
 
 from server.errors import BadInput, UnsupportedMedia
+from server.recordings.parsed import ParsedChannel, ParsedRecording
 from server.recordings.quality import QualitySummary, assess_quality
 from server.recordings.readers.common import Source, open_binary, source_size
-from server.recordings.readers.types import ParsedChannel, ParsedRecording
+from server.recordings.units import given_conversion, reinterpret_factor
 
 __all__ = [
     "ParsedChannel",
     "ParsedRecording",
     "QualitySummary",
     "detect_format",
+    "pick_channel",
     "read_recording",
     "SUPPORTED_EXTENSIONS",
 ]
@@ -62,6 +66,7 @@ def read_recording(
     *,
     sample_rate_hz: float | None = None,
     time_column: str | None = None,
+    units: Mapping[str, str] | None = None,
 ) -> ParsedRecording:
     """Read a recording file into SI channels with a quality summary.
 
@@ -71,6 +76,9 @@ def read_recording(
     filename : the file's name (only its extension is used; it never becomes a path).
     sample_rate_hz : sample rate [Hz] for CSV/MAT files without a time column.
     time_column : CSV column / MAT variable holding time (default: recognised by name).
+    units : channel name -> unit for channels whose file gives none (or a wrong one); the key
+        ``"*"`` applies to every channel the file gives no unit for. Converted to SI like a
+        unit found in the file; recorded in the metadata as ``units_given``.
 
     Raises
     ------
@@ -84,6 +92,8 @@ def read_recording(
         head = fh.read(256)
         fh.seek(0)
         fmt = detect_format(head, filename)
+        # Each format's reader is imported when a file of it arrives: asammdf and scipy.io are slow
+        # to import, and a CSV upload or `roadlab fit file.csv` should not pay for them.
         if fmt == "csv":
             from server.recordings.readers.csv_reader import read_csv
 
@@ -93,13 +103,18 @@ def read_recording(
 
             channels, meta = read_rpc3(fh)
         elif fmt == "mdf4":
+            # imported when an MDF4 file comes: asammdf is slow to import
             from server.recordings.readers.mdf4_reader import read_mdf
 
             channels, meta = read_mdf(fh)
         else:
+            # imported when a MAT file comes: scipy.io is slow to import
             from server.recordings.readers.mat_reader import read_mat
 
             channels, meta = read_mat(fh, sample_rate_hz=sample_rate_hz, time_column=time_column)
+    if units:
+        channels, given = apply_units(channels, units)
+        meta = {**meta, "units_given": given}
     notes: list[str] = []
     flags: list[str] = []
     if meta.get("padding_stripped_points"):
@@ -110,3 +125,64 @@ def read_recording(
         )
     quality = assess_quality(channels, notes=tuple(notes), flags=tuple(flags))
     return ParsedRecording(format=fmt, channels=channels, metadata=meta, quality=quality)
+
+
+def pick_channel(channels: list[ParsedChannel], name: str | None) -> ParsedChannel:
+    """The channel called ``name`` (the first one when ``name`` is None); BadInput names the others."""
+    if not channels:
+        raise BadInput("the file holds no channels")
+    if name is None:
+        return channels[0]
+    for ch in channels:
+        if ch.name == name:
+            return ch
+    raise BadInput(f"no channel {name!r}; the file has: {', '.join(ch.name for ch in channels)}")
+
+
+def apply_units(
+    channels: list[ParsedChannel], units: Mapping[str, str]
+) -> tuple[list[ParsedChannel], list[dict[str, Any]]]:
+    """Channels with the given units applied (values converted to SI), and what was applied.
+
+    Raises BadInput for a name that is not a channel or a unit that cannot be converted."""
+    names = {c.name for c in channels}
+    missing = sorted(k for k in units if k != "*" and k not in names)
+    if missing:
+        raise BadInput(
+            f"units name channels that are not in the file: {missing}; channels are {sorted(names)}"
+        )
+    out: list[ParsedChannel] = []
+    given: list[dict[str, Any]] = []
+    for ch in channels:
+        unit = units.get(ch.name)
+        if unit is None and not ch.original_unit:
+            unit = units.get("*")
+        if unit is None or not unit.strip():
+            out.append(ch)
+            continue
+        try:
+            conv = given_conversion(unit, f"units[{ch.name!r}]")
+        except ValueError as exc:
+            raise BadInput(str(exc)) from None
+        factor = reinterpret_factor(ch.original_unit, conv)
+        stats = {k: v * factor for k, v in ch.header_stats.items()} if ch.header_stats else None
+        out.append(
+            dataclasses.replace(
+                ch,
+                unit=conv.si_unit,
+                original_unit=conv.original_unit,
+                unit_known=True,
+                samples=ch.samples * factor if factor != 1.0 else ch.samples,
+                header_stats=stats,
+            )
+        )
+        given.append(
+            {
+                "channel": ch.name,
+                "unit": conv.original_unit,
+                "si_unit": conv.si_unit,
+                "factor": conv.factor,
+                "file_unit": ch.original_unit,
+            }
+        )
+    return out, given

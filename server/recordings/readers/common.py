@@ -6,13 +6,13 @@ import contextlib
 import os
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 import numpy as np
 
 from server.errors import BadInput
+from server.recordings.parsed import ParsedChannel
 from server.recordings.quality import TimeQuality, analyse_time
-from server.recordings.readers.types import ParsedChannel
 from server.recordings.units import conversion_for
 
 Source = str | os.PathLike[str] | IO[bytes]
@@ -136,12 +136,3 @@ def unique_names(names: list[str]) -> list[str]:
         seen[base] = k
         out.append(base if k == 1 else f"{base}#{k}")
     return out
-
-
-def jsonable(value: Any) -> Any:
-    """Header values as plain JSON types (numpy scalars and bytes become Python values)."""
-    if isinstance(value, bytes):
-        return value.decode("latin-1", "replace")
-    if isinstance(value, np.generic):
-        return value.item()
-    return value

@@ -18,11 +18,12 @@ from typing import IO, Any
 
 import numpy as np
 
-from server.errors import BadInput
+from server.config import get_settings
+from server.errors import BadInput, TooLarge, decoded_too_large
+from server.recordings.parsed import ParsedChannel
 from server.recordings.quality import analyse_time
 from server.recordings.readers.common import check_time, make_channel, source_size, unique_names
 from server.recordings.readers.timebase import is_time_name, time_to_seconds
-from server.recordings.readers.types import ParsedChannel
 from server.recordings.units import split_header
 
 CHUNK_CHARS = 1024 * 1024  # text parsed per loadtxt call (bigger chunks: more memory, no faster)
@@ -43,6 +44,7 @@ class _Layout:
     usecols: list[int]
     n_fields: int  # fields per line including a trailing empty one
     decimal_comma: bool
+    skipped: tuple[dict[str, Any], ...] = ()  # text columns: {"name", "column", "example"}
 
 
 def _sniff_encoding(fh: IO[bytes]) -> str:
@@ -141,22 +143,51 @@ def _sniff_layout(lines: list[tuple[int, str]], forced: str | None = None) -> _L
         usecols = usecols[:-1]  # trailing delimiter on every line
     if has_header:
         split = [split_header(fields[i]) for i in usecols]
-        names = [s.name or f"column_{i + 1}" for i, s in zip(usecols, split, strict=True)]
+        names = unique_names([s.name or f"column_{i + 1}" for i, s in zip(usecols, split, strict=True)])
         units = [s.unit for s in split]
+        text_cols = _text_columns([line for _, line in lines[1:]], delimiter, usecols, decimal_comma)
+        skipped = tuple(
+            {"name": names[j], "column": usecols[j] + 1, "reason": "text", "example": example}
+            for j, example in text_cols.items()
+        )
+        keep = [j for j in range(len(usecols)) if j not in text_cols]
+        if not keep:
+            raise BadInput(
+                f"no numeric column: every column holds text ({', '.join(names)}); a recording needs numbers"
+            )
         return _Layout(
             delimiter,
-            unique_names(names),
-            units,
+            [names[j] for j in keep],
+            [units[j] for j in keep],
             header_no,
             header_no + 1,
-            usecols,
+            [usecols[j] for j in keep],
             len(fields),
             decimal_comma,
+            skipped,
         )
     names = [f"column_{i + 1}" for i in usecols]
     return _Layout(
         delimiter, names, [None] * len(usecols), None, header_no, usecols, len(fields), decimal_comma
     )
+
+
+def _text_columns(
+    data_lines: list[str], delimiter: str | None, usecols: list[int], decimal_comma: bool
+) -> dict[int, str]:
+    """Columns (index into usecols -> an example value) whose every non-empty value in the sniffed
+    data lines is text (a device id, a label). Such columns are skipped, not parsed; a column
+    that is numeric in the first lines and has a text value further down is still refused."""
+    if not data_lines:
+        return {}
+    out: dict[int, str] = {}
+    rows = [_split(line, delimiter) for line in data_lines]
+    for j, col in enumerate(usecols):
+        values = [r[col].strip().strip('"').strip() for r in rows if col < len(r)]
+        values = [v for v in values if v]
+        if values and not any(_is_number(v, decimal_comma) for v in values):
+            out[j] = values[0][:40]
+    return out
 
 
 class _Columns:
@@ -306,7 +337,10 @@ def _read_text(
             raise BadInput(f"line {lineno} is longer than {MAX_LINE_CHARS} characters")
     sample_bytes = sum(len(line) + 1 for _, line in head[1:]) or 1
     est_rows = int(total_bytes / (sample_bytes / max(len(head) - 1, 1)) * 1.05) + 16
-    columns = _Columns(len(layout.names), est_rows)
+    # The decoded size (rows x columns float64) is bounded as the rows arrive, never after.
+    cap_bytes = get_settings().max_decoded_bytes
+    max_rows = max(cap_bytes // (8 * len(layout.names)), 2)
+    columns = _Columns(len(layout.names), min(est_rows, max_rows))
     line_no = layout.first_data_line
     carry = ""
     while True:
@@ -327,7 +361,17 @@ def _read_text(
                     f"line {line_no + chunk.count(chr(10))} is longer than {MAX_LINE_CHARS} characters"
                 )
         if chunk.strip():
-            columns.append(_parse_chunk(chunk, line_no, layout))
+            parsed = _parse_chunk(chunk, line_no, layout)
+            if columns.n + parsed.shape[0] > max_rows:
+                raise TooLarge(
+                    decoded_too_large(
+                        f"the CSV, {columns.n + parsed.shape[0]:,} rows x {len(layout.names)} numeric"
+                        f" column(s) by line {line_no + chunk.count(chr(10))},",
+                        (columns.n + parsed.shape[0]) * len(layout.names) * 8,
+                        cap_bytes,
+                    )
+                )
+            columns.append(parsed)
         line_no += chunk.count("\n")
         if not block:
             break
@@ -342,6 +386,8 @@ def _read_text(
         "decimal_comma": layout.decimal_comma,
         "rows": n,
     }
+    if layout.skipped:
+        meta["skipped_columns"] = list(layout.skipped)
     t_idx = _time_column_index(layout, time_column)
     time_s = None
     tq = None

@@ -9,22 +9,29 @@ have the same length. v7.3 files are HDF5 and get a 4xx asking for ``save -v7``.
 
 from __future__ import annotations
 
+import io
+import struct
+import zlib
 from typing import IO, Any
 
 import numpy as np
 
-from server.errors import BadInput
+from server.config import get_settings
+from server.errors import BadInput, TooLarge, check_decoded, decoded_too_large
+from server.recordings.parsed import ParsedChannel
 from server.recordings.readers.common import check_time, make_channel
 from server.recordings.readers.timebase import is_time_name, time_to_seconds
-from server.recordings.readers.types import ParsedChannel
 from server.recordings.units import split_header
 
 RATE_NAMES = {"fs", "sample_rate", "sample_rate_hz", "samplerate", "sampling_rate", "sr", "rate_hz"}
 STEP_NAMES = {"dt", "delta_t", "ts", "sample_time"}
 _MAX_DEPTH = 3
-# Compressed v7 variables can expand enormously (a "zip bomb"): top-level variables are sized
-# from the file's own headers before anything is decompressed. [bytes]
-MAX_DECODED_BYTES = 4 * 2**30
+# Compressed v7 variables can expand enormously (a "zip bomb") and a struct or cell can declare
+# gigabytes inside one top-level variable: before scipy decodes anything, `_declared_values` walks
+# every variable's headers (inflating a compressed one with a running count, never past the cap)
+# and counts the values of every array at any depth against ROADLAB_MAX_DECODED_BYTES.
+MAX_ARRAYS = 100_000  # arrays (struct fields, cell elements) in one file; each costs a Python object
+MAX_NESTING = 32
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any], depth: int) -> None:
@@ -47,20 +54,178 @@ def _load(fh: IO[bytes]) -> dict[str, Any]:
             "MATLAB v7.3 (HDF5) files are not supported; save with -v7 (save(file, vars{:}, '-v7'))"
         )
     try:
-        declared = sum(int(np.prod(shape, dtype=np.float64)) for _, shape, _ in scipy.io.whosmat(fh))
+        cap = get_settings().max_decoded_bytes
+        if len(head) >= 128 and head[126:128] in (b"IM", b"MI"):  # v5/v7: may compress and nest
+            declared = _declared_values(fh, "<" if head[126:128] == b"IM" else ">", cap)
+        else:  # v4: flat numeric matrices, uncompressed
+            declared = sum(int(np.prod(shape, dtype=object)) for _, shape, _ in scipy.io.whosmat(fh))
         fh.seek(0)
-        if declared * 8 > MAX_DECODED_BYTES:
-            raise BadInput(
-                f"MATLAB file declares {declared} values ({declared * 8 / 2**30:.1f} GiB as float64); "
-                f"at most {MAX_DECODED_BYTES / 2**30:.0f} GiB are accepted"
-            )
+        check_decoded(declared, f"the MATLAB file ({declared:,} values declared)", cap)
         return scipy.io.loadmat(fh, simplify_cells=True)
     except BadInput:
         raise
+    except MemoryError:
+        raise TooLarge("the MATLAB file does not fit in the server's memory") from None
     except NotImplementedError as exc:
         raise BadInput(f"MATLAB file not supported: {exc}; save with -v7") from None
     except Exception as exc:  # scipy raises ValueError, TypeError, OSError... on corrupt files
         raise BadInput(f"not a readable MATLAB file: {exc.__class__.__name__}: {exc}") from None
+
+
+_MI_MATRIX, _MI_COMPRESSED = 14, 15
+_MX_CELL, _MX_STRUCT, _MX_OBJECT, _MX_SPARSE, _MX_FUNCTION, _MX_OPAQUE = 1, 2, 3, 5, 16, 17
+_INFLATE_STEP = 1 << 22
+
+
+class _Malformed(Exception):
+    pass
+
+
+def _declared_values(fh: IO[bytes], order: str, cap_bytes: int) -> int:
+    """Values a MAT v5 file declares, every array at every depth (structs, cells, objects) counted
+    by its dimensions. A compressed variable is inflated in steps and refused (413) as soon as it
+    passes `cap_bytes`; nothing else is read beyond the array headers."""
+    walk = _Walk(order, cap_bytes)
+    fh.seek(128)
+    while True:
+        tag = fh.read(8)
+        if len(tag) < 8:
+            break
+        mdtype, nbytes = struct.unpack(order + "II", tag)
+        end = fh.tell() + nbytes
+        try:
+            if mdtype == _MI_COMPRESSED:
+                walk.element(io.BytesIO(_inflate(fh, nbytes, cap_bytes)), 0)
+            elif mdtype == _MI_MATRIX:
+                fh.seek(-8, 1)
+                walk.element(fh, 0)
+        except (_Malformed, struct.error) as exc:
+            raise BadInput(
+                f"not a readable MATLAB file: broken variable header ({exc or 'truncated'})"
+            ) from None
+        fh.seek(end)
+    return walk.values
+
+
+def _inflate(fh: IO[bytes], nbytes: int, cap_bytes: int) -> bytes:
+    inflater = zlib.decompressobj()
+    parts: list[bytes] = []
+    total = 0
+    remaining = nbytes
+    try:
+        while remaining > 0 and not inflater.eof:
+            data = fh.read(min(remaining, 1 << 20))
+            if not data:
+                break
+            remaining -= len(data)
+            while data and not inflater.eof:
+                out = inflater.decompress(data, _INFLATE_STEP)
+                total += len(out)
+                if total > cap_bytes:
+                    raise TooLarge(
+                        f"a compressed MATLAB variable inflates to more than {cap_bytes / 2**20:,.0f} MiB,"
+                        " the decoded-size limit (ROADLAB_MAX_DECODED_BYTES)"
+                    )
+                parts.append(out)
+                data = inflater.unconsumed_tail
+    except zlib.error as exc:
+        raise BadInput(f"not a readable MATLAB file: a compressed variable is corrupt ({exc})") from None
+    return b"".join(parts)
+
+
+class _Walk:
+    def __init__(self, order: str, cap_bytes: int) -> None:
+        self.order = order
+        self.cap_values = cap_bytes // 8
+        self.values = 0
+        self.arrays = 0
+
+    def _tag(self, f: IO[bytes]) -> tuple[int, int, bytes | None]:
+        raw = f.read(8)
+        if len(raw) < 8:
+            raise _Malformed("truncated")
+        mdtype, nbytes = struct.unpack(self.order + "II", raw)
+        if mdtype >> 16:  # small data element: 1..4 bytes inside the tag
+            small = mdtype >> 16
+            if small > 4:
+                raise _Malformed("small element longer than 4 bytes")
+            return mdtype & 0xFFFF, small, raw[4 : 4 + small]
+        return mdtype, nbytes, None
+
+    def _data(self, f: IO[bytes], limit: int = 1 << 20) -> tuple[int, bytes]:
+        mdtype, nbytes, small = self._tag(f)
+        if small is not None:
+            return mdtype, small
+        if nbytes > limit:
+            raise _Malformed(f"header element of {nbytes} bytes")
+        data = f.read(nbytes)
+        if len(data) < nbytes:
+            raise _Malformed("truncated")
+        f.seek((-nbytes) % 8, 1)
+        return mdtype, data
+
+    def element(self, f: IO[bytes], depth: int) -> None:
+        """One miMATRIX element at f's position; leaves f at its end."""
+        mdtype, nbytes, small = self._tag(f)
+        if mdtype != _MI_MATRIX or small is not None:
+            raise _Malformed(f"element type {mdtype} where an array was expected")
+        end = f.tell() + nbytes
+        self.arrays += 1
+        if self.arrays > MAX_ARRAYS:
+            raise TooLarge(f"the MATLAB file holds more than {MAX_ARRAYS:,} arrays (struct fields, cells)")
+        if depth > MAX_NESTING:
+            raise BadInput(f"the MATLAB file nests structs or cells deeper than {MAX_NESTING} levels")
+        if nbytes:
+            self._matrix(f, depth)
+        f.seek(end)
+
+    def _matrix(self, f: IO[bytes], depth: int) -> None:
+        _, flags = self._data(f)
+        if len(flags) < 8:
+            raise _Malformed("array flags")
+        flags0, nzmax = struct.unpack(self.order + "II", flags[:8])
+        cls, is_complex = flags0 & 0xFF, bool(flags0 & 0x800)
+        if cls in (_MX_FUNCTION, _MX_OPAQUE):
+            return  # loadmat refuses or skips these
+        _, dims_raw = self._data(f)
+        dims = struct.unpack(self.order + f"{len(dims_raw) // 4}i", dims_raw[: len(dims_raw) // 4 * 4])
+        if any(d < 0 for d in dims):
+            raise _Malformed("negative dimension")
+        count = 1
+        for d in dims:
+            count *= d
+        self._data(f)  # array name
+        if cls in (_MX_STRUCT, _MX_OBJECT):
+            if cls == _MX_OBJECT:
+                self._data(f)  # class name
+            _, length_raw = self._data(f)
+            (name_len,) = struct.unpack(self.order + "i", length_raw[:4].ljust(4, b"\0"))
+            _, names = self._data(f)
+            fields = len(names) // name_len if name_len > 0 else 0
+            self._children(f, count * fields, depth)
+        elif cls == _MX_CELL:
+            self._children(f, count, depth)
+        elif cls == _MX_SPARSE:
+            self._add(nzmax * (3 if is_complex else 2) + (dims[1] + 1 if len(dims) > 1 else 1))
+        else:  # numeric, logical, char
+            self._add(count * (2 if is_complex else 1))
+
+    def _children(self, f: IO[bytes], n: int, depth: int) -> None:
+        if n > MAX_ARRAYS:
+            raise TooLarge(f"the MATLAB file declares {n:,} struct fields or cells; at most {MAX_ARRAYS:,}")
+        for _ in range(n):
+            self.element(f, depth + 1)
+
+    def _add(self, values: int) -> None:
+        self.values += values
+        if self.values > self.cap_values:
+            raise TooLarge(
+                decoded_too_large(
+                    f"the MATLAB file (at least {self.values:,} values declared)",
+                    self.values * 8,
+                    self.cap_values * 8,
+                )
+            )
 
 
 def _scalar(value: Any) -> float | None:

@@ -12,9 +12,10 @@ from typing import IO, Any
 
 import numpy as np
 
-from server.errors import BadInput
+from server.config import get_settings
+from server.errors import BadInput, check_decoded
+from server.recordings.parsed import ParsedChannel
 from server.recordings.readers.common import check_time, make_channel, unique_names
-from server.recordings.readers.types import ParsedChannel
 
 _MASTER_TYPES = (2, 3)  # cn_type: master / virtual master
 
@@ -44,6 +45,7 @@ def read_mdf(fh: IO[bytes]) -> tuple[list[ParsedChannel], dict[str, Any]]:
     if reason is not None:
         raise BadInput(reason)
     try:
+        _check_decoded_size(mdf)
         return _channels(mdf)
     finally:
         mdf.close()
@@ -67,6 +69,25 @@ def _quiet_failed_mdf_cleanup() -> Iterator[None]:
         yield
     finally:
         sys.unraisablehook = previous
+
+
+def _check_decoded_size(mdf: Any) -> None:
+    """Refuse (413) before any data block is read: the raw record bytes every data group's blocks
+    hold once inflated (a DZ block states its original length), and the float64 samples and
+    timestamps of its channels (cycles x channels, as declared by the channel groups)."""
+    cap = get_settings().max_decoded_bytes
+    raw_bytes = 0
+    seen: set[int] = set()
+    values = 0
+    for group in mdf.groups:
+        blocks = getattr(group, "data_blocks", None) or []
+        if id(blocks) not in seen:  # channel groups of one data group share its blocks
+            seen.add(id(blocks))
+            raw_bytes += sum(int(getattr(info, "original_size", 0) or 0) for info in blocks)
+        cycles = int(getattr(group.channel_group, "cycles_nr", 0) or 0)
+        values += cycles * 2 * len(group.channels)  # samples and timestamps, float64 each
+    check_decoded(-(-raw_bytes // 8), f"the MDF file's data blocks ({raw_bytes:,} bytes inflated)", cap)
+    check_decoded(values, f"the MDF file ({values // 2:,} samples declared over its channels)", cap)
 
 
 def _channels(mdf: Any) -> tuple[list[ParsedChannel], dict[str, Any]]:

@@ -17,9 +17,10 @@ from typing import IO, Any
 
 import numpy as np
 
+from roadlab_core.json_safe import json_safe
 from server.errors import BadInput
-from server.recordings.readers.common import jsonable, make_channel, source_size, unique_names
-from server.recordings.readers.types import ParsedChannel
+from server.recordings.parsed import ParsedChannel
+from server.recordings.readers.common import make_channel, source_size, unique_names
 
 _RECORD = 128
 _BLOCK = 512
@@ -190,6 +191,6 @@ def read_rpc3(fh: IO[bytes]) -> tuple[list[ParsedChannel], dict[str, Any]]:
                 header_stats=_header_stats(params, i),
             )
         )
-    meta: dict[str, Any] = {k: jsonable(v) for k, v in params.items()}
+    meta: dict[str, Any] = {k: json_safe(v) for k, v in params.items()}
     meta.update(header_points=declared, measured_points=n, padding_stripped_points=declared - n)
     return channels, meta

@@ -11,14 +11,16 @@ from rig_worker.controllers.backstepping import _backstepping_law
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec
 from rig_worker.controllers.step import controller_step
 from rig_worker.plant.params import PlantParams
+from rig_worker.sim.design import datasheet_for
+from tests.rig_worker.rigs import old_rig
 
 
 def _params(gamma: tuple[float, float, float], k: float = 60.0) -> tuple[np.ndarray, PlantParams]:
-    plant = PlantParams(with_bike=False)
+    plant = old_rig(with_bike=False)
     spec = ControllerSpec(
         "a", "backstepping", backstepping=BacksteppingGains(k1_per_s=k, k2_per_s=k, k3_per_s=k, gamma=gamma)
     )
-    _, params, _ = spec.build(plant, 1e-3)
+    _, params, _ = spec.build(datasheet_for(plant), 1e-3)
     return params[0].copy(), plant
 
 
@@ -42,7 +44,11 @@ def test_lyapunov_function_decreases_along_a_continuous_time_run() -> None:
 
     def law(t: float, s: np.ndarray) -> tuple:
         r = ref(t)
-        return _backstepping_law(r[0], r[1], r[2], r[3], s[0], s[1], s[2], s[1], load, s[3], s[4], s[5], p)
+        # a double-rod rig with p_A + p_B = P_s: s(u) of the law is the paper's sqrt(P_s - sign(u) x3)
+        pa, pb = (ps + s[2]) / 2, (ps - s[2]) / 2
+        return _backstepping_law(
+            r[0], r[1], r[2], r[3], s[0], s[1], s[2], s[1], load, s[3], s[4], s[5], p, pa, pb
+        )
 
     def dyn(t: float, s: np.ndarray) -> list[float]:
         u, e, z1, z2, r1, r2, sq = law(t, s)
@@ -71,15 +77,17 @@ def test_sign_of_u_is_solved_consistently() -> None:
     for _ in range(200):
         x3 = rng.uniform(-150e5, 150e5)
         args = rng.normal(size=6) * np.array([0.01, 0.2, 20, 2000, 0.01, 0.2])
+        ps = p[L.BS_PS]
         u, *_, sq = _backstepping_law(
-            args[0], args[1], args[2], args[3], args[4], args[5], x3, args[5], 500.0, 1, 1, 1, p
-        )
+            args[0], args[1], args[2], args[3], args[4], args[5], x3, args[5], 500.0, 1, 1, 1, p,
+            (ps + x3) / 2, (ps - x3) / 2,
+        )  # fmt: skip
         assert sq == pytest.approx(np.sqrt(p[L.BS_PS] - np.sign(u) * x3))
 
 
 def test_projection_keeps_estimates_bounded_under_bad_excitation() -> None:
     spec = ControllerSpec("a", "backstepping", backstepping=BacksteppingGains(gamma=(1e4, 1e4, 1e4)))
-    kind, params, state = spec.build(PlantParams(), 1e-3)
+    kind, params, state = spec.build(datasheet_for(old_rig()), 1e-3)
     rng = np.random.default_rng(0)
     u = np.zeros(2)
     lo = params[0, L.BS_LO : L.BS_LO + 3]
@@ -103,7 +111,7 @@ def test_projection_keeps_estimates_bounded_under_bad_excitation() -> None:
 
 def test_fixed_backstepping_keeps_nominal_estimates() -> None:
     spec = ControllerSpec("b", "backstepping", backstepping=BacksteppingGains())
-    kind, params, state = spec.build(PlantParams(), 1e-3)
+    kind, params, state = spec.build(datasheet_for(old_rig()), 1e-3)
     u = np.zeros(2)
     ref = np.tile([0.063, 0.1, 1.0, 10.0], (2, 1))
     meas = np.tile([0.0625, 110e5, 100e5], (2, 1))
@@ -127,11 +135,15 @@ def test_adaptation_pauses_while_the_reference_rests() -> None:
     from rig_worker.sim.session import simulate
     from tests.rig_worker.sim.refs import multisine
 
-    rig = PlantParams().with_factors(0.7, 1.2)
+    rig = old_rig().with_factors(0.7, 1.2)
     hold = multisine(duration_s=4.0, amplitude_m=0.0)
     res = simulate(hold, rig, ADAPTIVE, seed=5)
     assert res.status == "completed"
     np.testing.assert_array_equal(res.law_theta_final, 1.0)
     assert np.sqrt(np.mean(res.recording.u_v**2)) < 0.5
-    ungated = simulate(hold, rig, ADAPTIVE.with_gains(adapt_min_velocity_m_s=0.0), seed=5)
-    assert np.min(ungated.law_theta_final[:, 2]) < 0.9  # the drift the gate prevents
+    # the drift the gate prevents, shown with a 100x adaptation gain and the robust adaptation off (with it on,
+    # the drift is only a little slower: 0.88 against 0.86 here; the gate is what holds the estimate at rest)
+    fast = ADAPTIVE.with_gains(gamma=(0.000132, 0.0, 2.0), adapt_min_velocity_m_s=0.0)
+    plain = fast.with_gains(theta_sigma_per_s=0.0, deadzone_pa=0.0, theta_rate_max_per_s=0.0)
+    ungated = simulate(hold, rig, plain, seed=5)
+    assert np.min(ungated.law_theta_final[:, 2]) < 0.9

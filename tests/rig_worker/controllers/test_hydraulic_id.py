@@ -10,14 +10,18 @@ import pytest
 from scipy import signal
 
 from rig_worker.controllers import layout as L
+from rig_worker.controllers.datasheet import RigDatasheet
 from rig_worker.controllers.hydraulic_id import identify_hydraulics
-from rig_worker.controllers.presets import ADAPTIVE
 from rig_worker.controllers.spec import spec_from_dict
 from rig_worker.plant.params import PlantParams
 from rig_worker.sim.session import simulate
+from tests.rig_worker.rigs import old_adaptive, old_rig
 from tests.rig_worker.sim.refs import multisine
 
-DATASHEET = PlantParams()  # 80 Hz, zeta 0.7, 1 tick: what the lab knows
+ADAPTIVE = old_adaptive()  # tuned for the double-rod rig these identification tests run on
+
+PLANT = old_rig()  # the simulated rig, true valve = the datasheet's unless replaced
+DATASHEET = RigDatasheet()  # 80 Hz, zeta 0.7, 1 tick: what the lab knows
 # the simulated plant's nominal() keeps its true valve: the controller is told the datasheet's
 DATASHEET_VALVE = {"valve_model_freq_hz": 80.0, "valve_model_zeta": 0.7, "valve_model_delay_ticks": 1}
 TRUE_VALVES = {
@@ -29,7 +33,7 @@ TRUE_VALVES = {
 
 
 def _record(valve: dict[str, Any], seed: int = 3, duration_s: float = 4.0) -> tuple[PlantParams, Any]:
-    plant = replace(DATASHEET, **valve).with_factors(0.7, 1.2)
+    plant = replace(PLANT, **valve).with_factors(0.7, 1.2)
     # the default preset: its identifier monitors and does not feed the law, so the record does not depend on it
     res = simulate(multisine(duration_s=duration_s), plant, ADAPTIVE.with_gains(**DATASHEET_VALVE), seed=seed)
     assert res.status == "completed"

@@ -7,19 +7,23 @@ import pytest
 from scipy import signal
 
 from rig_worker.controllers import layout as L
+from rig_worker.controllers.datasheet import RigDatasheet
 from rig_worker.controllers.identifier import _df2t
-from rig_worker.controllers.presets import ADAPTIVE, ADAPTIVE_IDENTIFIED
+from rig_worker.controllers.presets import ADAPTIVE_IDENTIFIED
 from rig_worker.controllers.spec import ControllerSpec
 from rig_worker.plant.model import Y_XV
 from rig_worker.plant.params import PlantParams
 from rig_worker.sim.session import SimulatedRigSession, simulate
+from tests.rig_worker.rigs import old_adaptive, old_rig
 from tests.rig_worker.sim.refs import multisine
 
-MISMATCHED = PlantParams().with_factors(0.7, 1.2)
+ADAPTIVE = old_adaptive()  # tuned for the double-rod rig these identifier tests run on
+
+MISMATCHED = old_rig().with_factors(0.7, 1.2)
 
 
 def _identifier_params() -> np.ndarray:
-    _, params, _ = ADAPTIVE.build(PlantParams(), 1e-3)
+    _, params, _ = ADAPTIVE.build(RigDatasheet(), 1e-3)
     return params[0]
 
 
@@ -35,7 +39,7 @@ def _run_filter(p: np.ndarray, offset: int, x: np.ndarray) -> np.ndarray:
 def test_regression_filters_match_scipy(offset: int, num: str, with_sensor_lag: bool) -> None:
     """Each packed filter is the bilinear discretisation of (s) lam^2/(s+lam)^2 (x 1/(tau s + 1))."""
     p = _identifier_params()
-    nominal = PlantParams()
+    nominal = RigDatasheet()
     lam = 2 * np.pi * ADAPTIVE.backstepping.identifier_hz
     den = np.polymul([1, lam], [1, lam])
     if with_sensor_lag:
@@ -62,7 +66,7 @@ def test_filtered_derivative_has_the_analytic_gain_at_low_frequency() -> None:
 def test_modelled_spool_follows_the_simulated_valve() -> None:
     """The identifier's nominal spool model (ZOH, I/O delay) against the plant's integrated spool state."""
     ref = multisine(duration_s=1.5, amplitude_m=0.002)
-    session = SimulatedRigSession(ref, PlantParams(), ADAPTIVE, seed=2)
+    session = SimulatedRigSession(ref, old_rig(), ADAPTIVE, seed=2)
     model, plant_spool = [], []
     for _ in range(1400):
         session.advance(1)
@@ -75,7 +79,7 @@ def test_modelled_spool_follows_the_simulated_valve() -> None:
 
 def _batch_least_squares(rec: object, p: np.ndarray, start: int) -> np.ndarray:
     """The same regression solved at once with scipy filters: an independent implementation of the RLS target."""
-    nominal = PlantParams()
+    nominal = RigDatasheet()
     lam = 2 * np.pi * ADAPTIVE.backstepping.identifier_hz
     h_den = np.polymul([1, lam], [1, lam])
     hg_den = np.polymul(h_den, [nominal.pressure_tau_s, 1])
@@ -100,7 +104,7 @@ def _batch_least_squares(rec: object, p: np.ndarray, start: int) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("rig", [MISMATCHED, PlantParams()], ids=["mismatched", "nominal"])
+@pytest.mark.parametrize("rig", [MISMATCHED, old_rig()], ids=["mismatched", "nominal"])
 def test_estimates_converge_to_the_true_stiffness_and_valve_gain(rig: PlantParams) -> None:
     res = simulate(multisine(duration_s=6.0), rig, ADAPTIVE, seed=4)
     assert res.status == "completed"
@@ -127,15 +131,14 @@ def test_no_update_without_excitation() -> None:
 def test_a_zero_initial_estimate_is_kept() -> None:
     """theta_initial f2 = 0 (no leakage, a legal warm start) must not be mistaken for 'uninitialised'."""
     spec = ADAPTIVE.with_gains(identifier=False, gamma=(0.0, 0.0, 0.0), theta_initial=(0.8, 0.0, 0.9))
-    res = simulate(multisine(duration_s=0.5), PlantParams(), spec, seed=1)
+    res = simulate(multisine(duration_s=0.5), old_rig(), spec, seed=1)
     np.testing.assert_array_equal(res.law_theta_final, [[0.8, 0.0, 0.9]] * 2)
 
 
 def test_the_law_stays_inside_the_bounds_when_the_valve_model_is_wrong() -> None:
     """A 60 Hz valve modelled as 80 Hz drives the fed identifier to its bounds; theta x c stays projected."""
-    import dataclasses
 
-    rig = dataclasses.replace(PlantParams(), valve_freq_hz=60.0).with_factors(0.7, 1.2)
+    rig = old_rig(valve_freq_hz=60.0).with_factors(0.7, 1.2)
     spec = ADAPTIVE_IDENTIFIED.with_gains(valve_model_freq_hz=80.0)
     session = SimulatedRigSession(multisine(duration_s=6.0), rig, spec, seed=2)
     lo = session._cparams[0, L.BS_LO : L.BS_LO + 3]

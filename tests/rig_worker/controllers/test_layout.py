@@ -10,7 +10,7 @@ from rig_worker.controllers.identifier import MAX_DELAY
 # named multi-entry slots and their widths (everything else in layout is one entry wide)
 WIDTHS = {
     "CS_THETA": 3, "BS_G1": 3, "BS_LO": 3, "BS_HI": 3, "BSS_CORR": 3, "IDS_Z": 15,
-    "IDS_UHIST": MAX_DELAY + 1, "IDS_P": 9,
+    "IDS_UHIST": MAX_DELAY + 1, "IDS_P": 9, "BS_PF_B0": 5, "BSS_PF_Z": 2,
     **{name: L.ID_FILT_SIZE for name in ("ID_F_DPL", "ID_F_PL", "ID_F_DX", "ID_F_Q", "ID_F_SPOOL")},
 }  # fmt: skip
 SHADOWED = {"BS_G2", "BS_G3"}  # entries of BS_G1's slot named for readability

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from rig_worker.controllers import layout as L
+from rig_worker.controllers.datasheet import RigDatasheet
 from rig_worker.controllers.spec import ControllerSpec, PidGains, spec_from_dict
 from rig_worker.controllers.step import controller_step
-from rig_worker.plant.params import PlantParams
 
 
 def _build(g: PidGains) -> tuple[int, np.ndarray, np.ndarray]:
-    return ControllerSpec("pid", "pid", pid=g).build(PlantParams(), 1e-3)
+    return ControllerSpec("pid", "pid", pid=g).build(RigDatasheet(), 1e-3)
 
 
 def test_pid_matches_the_textbook_discrete_law() -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from numba import config
 
-from rig_worker.plant import numba_cache
+from rig_worker import numba_cache
 
 
 @pytest.mark.parametrize("custom_dir", [False, True], ids=["beside-source", "NUMBA_CACHE_DIR"])

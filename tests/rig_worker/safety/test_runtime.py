@@ -216,7 +216,8 @@ def test_saturation_trips_after_its_duration_only(actuator: int) -> None:
 
 
 def test_saturation_timer_restarts_when_the_command_leaves_saturation() -> None:
-    lim = limits(saturation_max_s=0.05)
+    # a 24 Hz 10 V pulse train is an oscillation too: that detector is off for this one
+    lim = limits(saturation_max_s=0.05, oscillation_floor_v=0.0)
     state = rt.new_state()
     ref, meas, _ = calm()
     for k in range(300):  # saturated 40 ms, free 1 ms, repeatedly: never 50 ms in a row

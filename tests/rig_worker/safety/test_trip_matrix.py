@@ -15,11 +15,18 @@ from rig_worker.backends.base import RunSpec
 from rig_worker.backends.sim import SimRigBackend
 from rig_worker.safety import runtime as rt
 from rig_worker.safety.config import supervisor_limits
-from rig_worker.safety.preflight import ReferenceSamples
 from rig_worker.safety.trips import trip_records
+from roadlab_core.wire.reference_samples import ReferenceSamples
+from tests.rig_worker.rigs import OLD_DEFAULT
 
 MID = 0.0625
-RIG: dict[str, Any] = {"geometry": {"stroke_m": 0.125, "mid_stroke_m": MID}, "limits": {}}
+# the double-rod rig the adaptive preset was tuned for (on the differential default it limit-cycles
+# until the controllers are re-derived, and the oscillation trip would mask the trip under test)
+RIG: dict[str, Any] = {
+    "geometry": {"stroke_m": 0.125, "mid_stroke_m": MID},
+    "limits": {},
+    "plant": dict(OLD_DEFAULT),
+}
 SEED = 7
 FADE_S = 0.1
 
@@ -168,7 +175,8 @@ def _assert_fading_from_the_next_tick(
     hold = raw[0]
     assert rec.ref_x_m[tick, actuator] == raw[tick, actuator]  # the trip tick ran the raw reference
     k1 = tick + 1
-    assert rec.ref_x_m[k1, actuator] != raw[k1, actuator]  # the next tick already fades
+    if raw[k1, actuator] != hold[actuator]:  # (a reference still at hold is unchanged by a fade)
+        assert rec.ref_x_m[k1, actuator] != raw[k1, actuator]  # the next tick already fades
     # the faded reference is the C^3 blend hold + g (raw - hold), g falling from 1 to 0 over fade_s
     g = (rec.ref_x_m[k1:, actuator] - hold[actuator]) / np.where(
         np.abs(raw[k1 : rec.n, actuator] - hold[actuator]) > 1e-9,

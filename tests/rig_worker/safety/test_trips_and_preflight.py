@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from rig_worker.safety import runtime as rt
-from rig_worker.safety.preflight import Envelope, Readiness, ReferenceSamples, run_preflight
+from rig_worker.safety.preflight import Envelope, Readiness, run_preflight
 from rig_worker.safety.trips import ResetRefused, reset, trip_record, trip_records
+from roadlab_core.wire.reference_samples import ReferenceSamples
 
 MID = 0.0625
 

@@ -1,4 +1,4 @@
-"""Small analytic references for the closed-loop tests (multi-sine with a C^3 fade-in), independent of H3's shaping."""
+"""Small analytic references for the closed-loop tests (multi-sine with a C^3 fade-in), independent of the reference shaping."""
 
 from __future__ import annotations
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from rig_worker.sim.road_reference import harmonic_reference, road_reference
-from server.signal.envelope import RigEnvelope
-from server.signal.harmonic import HarmonicSeries
+from roadlab_core.signal.envelope import RigEnvelope
+from roadlab_core.signal.harmonic import HarmonicSeries
 
 
 def test_road_reference_respects_the_envelope_and_delays_the_rear() -> None:

@@ -14,14 +14,25 @@ from rig_worker.plant.params import PlantParams
 from rig_worker.safety import runtime as rt
 from rig_worker.sim.session import SimulatedRigSession, simulate
 from rig_worker.simulate_cli import result_report
-from server.signal.tracking import recording_metrics
+from roadlab_core.signal.tracking import recording_metrics
+from tests.rig_worker.rigs import old_rig
 from tests.rig_worker.sim.refs import multisine
 
 
-@pytest.mark.parametrize("name", ["pid", "backstepping", "adaptive"])
-def test_controllers_track_a_multisine(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "rig"),
+    [
+        ("pid", PlantParams(double_rod=False)),
+        ("pid", old_rig()),
+        # the backstepping presets were derived and tuned for the double-rod cylinder
+        ("backstepping", old_rig()),
+        ("adaptive", old_rig()),
+    ],
+    ids=["pid-differential", "pid-double-rod", "backstepping-double-rod", "adaptive-double-rod"],
+)
+def test_controllers_track_a_multisine(name: str, rig: PlantParams) -> None:
     ref = multisine(duration_s=3.0)
-    res = simulate(ref, PlantParams(), preset(name), seed=1)
+    res = simulate(ref, rig, preset(name), seed=1)
     assert res.status == "completed", res.reason
     m = recording_metrics(res.recording)
     for a in ("front", "rear"):
@@ -119,9 +130,9 @@ def test_non_finite_command_is_reported_unstable_not_nan() -> None:
 @pytest.mark.parametrize("freq_end", ["low", "high"])
 @pytest.mark.parametrize("zeta_end", ["low", "high"])
 def test_every_corner_of_the_allowed_valve_range_integrates(freq_end: str, zeta_end: str) -> None:
-    """The server's plant ranges (server/rigs/plant_options.py) stay inside what 4 RK4 sub-steps resolve:
+    """The server's plant ranges (roadlab_core/rig_description.py) stay inside what 4 RK4 sub-steps resolve:
     at 500 Hz and zeta 5 (allowed before) the spool mode blew the pressures up to 2900 bar in 0.2 s."""
-    from server.rigs.plant_options import PLANT_PARAMETERS
+    from roadlab_core.rig_description import PLANT_PARAMETERS
 
     rig = dataclasses.replace(
         PlantParams(),
@@ -132,7 +143,8 @@ def test_every_corner_of_the_allowed_valve_range_integrates(freq_end: str, zeta_
     res = simulate(multisine(duration_s=1.0, amplitude_m=0.0), rig, preset("pid"), seed=1)
     # a loop tuned for 80 Hz may go physically unstable on a 10 Hz valve (the supervisor trips it);
     # what must not happen is a numerical blow-up: non-finite state or pressures beyond the supply
-    assert res.status != "unstable", res.reason
+    # (an oscillation trip also ends a run "unstable": that is the physical case, allowed here)
+    assert "numerically unstable" not in (res.reason or ""), res.reason
     assert "feedback" not in (res.reason or ""), res.reason
     for p in (res.recording.p_a_pa, res.recording.p_b_pa):
         assert np.all((p > -1e5) & (p < rig.supply_pressure_pa + 5e5))

@@ -10,14 +10,20 @@ import time
 import httpx
 import numpy as np
 import pytest
+import sqlalchemy as sa
 
 from rig_worker.backends.sim import SimRigBackend
 from rig_worker.client import ApiError, Backoff, GaveUp, LeaseLostError, WorkerClient
 from rig_worker.worker import Worker, WorkerConfig
+from tests.auth_support import mint_token
 from tests.e2e.harness import reference_csv
+from tests.rig_worker.rigs import OLD_DEFAULT
 
 
 def _setup(client, rig_name: str, duration_s: float = 2.0, **rig_fields):
+    # the double-rod rig the default (adaptive) preset was tuned for; on the differential default it
+    # limit-cycles until the controllers are re-derived (issue 10) and the oscillation trip ends the run
+    rig_fields.setdefault("plant", dict(OLD_DEFAULT))
     rig = client.post("/api/rigs", json={"name": rig_name, "kind": "sim", **rig_fields}).json()
     resp = client.post(
         "/api/references/upload",
@@ -29,7 +35,12 @@ def _setup(client, rig_name: str, duration_s: float = 2.0, **rig_fields):
 
 
 def _worker(client, rig_name: str, **cfg) -> Worker:
-    wc = WorkerClient("http://testserver", http=client, backoff=Backoff(0.01, 2.0, 0.05))
+    wc = WorkerClient(
+        "http://testserver",
+        http=client,
+        backoff=Backoff(0.01, 2.0, 0.05),
+        token=mint_token("worker", rig=rig_name),
+    )
     return Worker(WorkerConfig(rig_name=rig_name, rig_kind="sim", **cfg), SimRigBackend(), wc)
 
 
@@ -56,6 +67,10 @@ def test_worker_executes_runs_and_its_live_metrics_match_the_servers_report(clie
             )
             assert live[act]["u_rms_v"] == pytest.approx(report["actuators"][act]["u_rms_v"], rel=1e-9)
         assert report["duration_s"] == pytest.approx(2.0, abs=1e-9)
+        # the simulated bike's accelerometers reach the server with the recording (drive iteration's responses)
+        response = report["response"]
+        assert set(response) == {"axle_front_acc", "axle_rear_acc", "body_acc", "body_pitch_acc"}
+        assert response["axle_front_acc"]["unit"] == "m/s^2" and response["axle_front_acc"]["rms"] > 0
 
 
 def test_operator_abort_is_seen_by_the_heartbeat_and_fades_out(client) -> None:
@@ -135,6 +150,27 @@ def test_client_gives_up_at_the_deadline_and_never_retries_4xx() -> None:
     assert not isinstance(err.value, LeaseLostError) and len(seen) == 1
 
 
+def test_result_upload_is_retried_past_the_lease_deadline_until_the_server_answers() -> None:
+    """Issue 15: an upload that timed out may have been stored; the worker keeps asking (the server
+    answers a repeat of the same lease and content as `duplicate`) instead of giving up at the lease."""
+    transport, seen = _transport(
+        [
+            httpx.ReadTimeout("server busy"),
+            httpx.ReadTimeout("server busy"),
+            httpx.Response(503, json={"detail": "busy"}),
+            httpx.Response(200, json={"run_id": 1, "state": "completed", "duplicate": True}),
+        ]
+    )
+    c = WorkerClient(
+        "http://x",
+        http=httpx.Client(base_url="http://x", transport=transport),
+        backoff=Backoff(0.05, 1, 0.05),
+    )
+    lease_end = time.monotonic()  # the lease deadline has already passed
+    answer = c.upload_result(1, {"lease_token": "t"}, b"npz", deadline=lambda: lease_end)
+    assert answer["duplicate"] is True and seen == ["/api/runs/1/result"] * 4
+
+
 def test_client_stops_retrying_when_the_worker_stops() -> None:
     transport, _ = _transport([httpx.ConnectError("refused")])
     stop = threading.Event()
@@ -203,8 +239,17 @@ def test_live_view_binds_localhost_renders_snapshots_and_never_blocks() -> None:
     ("argv", "message"),
     [
         (
-            ["--server", "http://127.0.0.1:9", "--rig", "udp://10.0.0.5:5005", "--rig-name", "b"],
-            "UDP rig link is not implemented",
+            [
+                "--server",
+                "http://127.0.0.1:9",
+                "--rig",
+                "udp://10.0.0.5:5005",
+                "--rig-name",
+                "b",
+                "--rt-priority",
+                "0",
+            ],
+            "--rt-priority must be in 1..99",
         ),
         (["--server", "http://127.0.0.1:9", "--rig", "serial"], "--rig must be 'sim' or 'udp://HOST:PORT'"),
         (["--server", "http://127.0.0.1:9", "--rig", "udp://host"], "needs a host and a port"),
@@ -214,7 +259,7 @@ def test_live_view_binds_localhost_renders_snapshots_and_never_blocks() -> None:
     ],
 )
 def test_worker_cli_refuses_bad_arguments_in_one_line(argv: list[str], message: str, capsys) -> None:
-    from server.cli import main
+    from roadlab_core.cli import main
 
     assert main(["worker", *argv]) == 2
     err = capsys.readouterr().err
@@ -222,16 +267,6 @@ def test_worker_cli_refuses_bad_arguments_in_one_line(argv: list[str], message: 
 
 
 # ---- trips through the worker into the run report ------------------------------------------------
-@pytest.fixture
-def sqlite_client(sqlite_url):
-    from fastapi.testclient import TestClient
-
-    from server.main import create_app
-    from server.migrate import upgrade
-
-    upgrade(sqlite_url)
-    with TestClient(create_app()) as c:
-        yield c
 
 
 @pytest.mark.parametrize(
@@ -292,7 +327,12 @@ def test_worker_publishes_to_the_live_view_while_a_run_executes(sqlite_client) -
     client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]})
     view = LiveView.start(host="127.0.0.1", port=_free_port())
     try:
-        wc = WorkerClient("http://testserver", http=client, backoff=Backoff(0.01, 2.0, 0.05))
+        wc = WorkerClient(
+            "http://testserver",
+            http=client,
+            backoff=Backoff(0.01, 2.0, 0.05),
+            token=mint_token("worker", rig="viewed"),
+        )
         worker = Worker(
             WorkerConfig(rig_name="viewed", rig_kind="sim", max_runs=1, real_time=True),
             SimRigBackend(),
@@ -353,7 +393,12 @@ def test_a_failed_side_task_stops_the_worker_after_fading_out(sqlite_client) -> 
 
     view._render = broken_render  # the live view's own thread fails on the first snapshot
     try:
-        wc = WorkerClient("http://testserver", http=client, backoff=Backoff(0.01, 2.0, 0.05))
+        wc = WorkerClient(
+            "http://testserver",
+            http=client,
+            backoff=Backoff(0.01, 2.0, 0.05),
+            token=mint_token("worker", rig="side"),
+        )
         worker = Worker(
             WorkerConfig(rig_name="side", rig_kind="sim", real_time=True), SimRigBackend(), wc, view
         )
@@ -365,3 +410,60 @@ def test_a_failed_side_task_stops_the_worker_after_fading_out(sqlite_client) -> 
     assert "live view failed: RuntimeError: renderer crashed" in first["terminal_reason"]
     assert "faded out" in first["terminal_reason"]
     assert client.get(f"/api/runs/{runs[1]['id']}").json()["state"] == "queued"  # never claimed
+
+
+def test_a_worker_the_server_forgot_registers_again_and_serves_on(client, database_url) -> None:
+    """A server restarted on a fresh or restored database answers the old worker id's claims with 404."""
+    rig, ref = _setup(client, "forgotten")
+    worker = _worker(client, "forgotten", max_runs=1, idle_poll_min_s=0.02, idle_poll_max_s=0.05)
+    events: list[str] = []
+    worker.on_event = lambda kind, _data: events.append(kind)
+    failures: list[BaseException] = []
+    # its first claim waits until the row is gone: a claim in flight while the row is deleted would see
+    # the row vanish mid-transaction (a 500, which TestClient raises in the worker's thread)
+    gate, claim = threading.Event(), worker.client.claim
+    worker.client.claim = lambda worker_id: gate.wait(30) and claim(worker_id)  # type: ignore[method-assign]
+
+    def serve() -> None:
+        try:
+            worker.run()
+        except BaseException as exc:  # noqa: BLE001 - the assertion below shows it
+            failures.append(exc)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while worker.worker_id is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    first = worker.worker_id
+    engine = sa.create_engine(database_url)
+    with engine.begin() as conn:
+        conn.execute(sa.text("DELETE FROM workers WHERE id = :id"), {"id": first})
+    engine.dispose()
+    run_id = client.post("/api/runs", json={"reference_id": ref["id"], "rig_id": rig["id"]}).json()["id"]
+    gate.set()
+    thread.join(timeout=60)
+    assert not thread.is_alive() and not failures, failures
+    assert events[:2] == ["registered", "registered"]  # registered again (SQLite may hand out the same id)
+    assert [(o.run_id, o.status) for o in worker.outcomes] == [(run_id, "completed")]
+    assert client.get(f"/api/runs/{run_id}").json()["state"] == "completed"
+
+
+def test_a_stopping_workers_upload_gives_up_after_its_grace_instead_of_lingering(monkeypatch) -> None:
+    """A worker told to stop (SIGTERM, or its parent died) whose server never answers again exits after
+    STOPPING_UPLOAD_CONFIRM_S, not after the ten minutes a running worker keeps asking."""
+    import rig_worker.client as wc  # the module's tunable, shortened for the test
+
+    monkeypatch.setattr(wc, "STOPPING_UPLOAD_CONFIRM_S", 0.3)
+    transport, seen = _transport([httpx.ConnectError("refused")])
+    stop = threading.Event()
+    c = WorkerClient(
+        "http://x", http=httpx.Client(base_url="http://x", transport=transport), stop=stop,
+        backoff=Backoff(0.02, 1, 0.02),
+    )  # fmt: skip
+    lease_end = time.monotonic()
+    threading.Timer(0.2, stop.set).start()
+    t0 = time.monotonic()
+    with pytest.raises(GaveUp, match="no answer before the deadline"):
+        c.upload_result(1, {"lease_token": "t"}, b"npz", deadline=lambda: lease_end)
+    assert 0.45 < time.monotonic() - t0 < 5.0 and len(seen) > 5  # kept asking until 0.3 s after the stop

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta
 
+from rig_worker.controllers.presets import DEFAULT as DEFAULT_CONTROLLER
 from server.db import utcnow
 from tests.server.runs.lab import Lab, make_reference
 from tests.server.runs.test_leases_and_retries import reap_at
@@ -30,8 +31,8 @@ def test_blocks_execute_in_order_and_complete(client) -> None:
         client,
         rig["id"],
         [
-            {"reference_id": cobble, "repetitions": 2, "controller": {"kind": "backstepping"}},
-            {"reference_id": paving, "duration_s": 10.0},  # ceil(10 / 4) = 3 repetitions
+            {"reference_id": cobble, "repetitions": 2, "controller": {"kind": "pid-dp"}},
+            {"reference_id": paving, "duration_s": 10.0},  # ceil(10 / 4) = 3 repetitions, default controller
         ],
     )
     assert [b["repetitions"] for b in camp["blocks"]] == [2, 3]
@@ -60,11 +61,11 @@ def test_blocks_execute_in_order_and_complete(client) -> None:
             (claim["run"]["reference_id"], claim["run"]["repetition"], claim["run"]["controller"]["kind"])
         )
     assert order == [
-        (cobble, 1, "backstepping"),
-        (cobble, 2, "backstepping"),
-        (paving, 1, "adaptive"),
-        (paving, 2, "adaptive"),
-        (paving, 3, "adaptive"),
+        (cobble, 1, "pid-dp"),
+        (cobble, 2, "pid-dp"),
+        (paving, 1, DEFAULT_CONTROLLER),
+        (paving, 2, DEFAULT_CONTROLLER),
+        (paving, 3, DEFAULT_CONTROLLER),
     ]
     assert lab.claim(workers[0]) is None
     done = _get(client, camp["id"])

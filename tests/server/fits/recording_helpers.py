@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import time
 from typing import Any
 
 import numpy as np
@@ -54,5 +55,22 @@ def upload_recording(
 def create_fit(client: Any, recording_id: int, **params: Any) -> dict[str, Any]:
     body = {"channel": "az_front", "k": 3, **params}
     r = client.post(f"/api/recordings/{recording_id}/fits", json=body)
+    return created(client, r)
+
+
+def created(client: Any, r: Any, timeout_s: float = 300.0) -> dict[str, Any]:
+    """The record a job-backed POST created: its 201 body, or (202: still computing, e.g. on a
+    loaded machine past ROADLAB_JOB_INLINE_WAIT_S) the record once the job succeeded."""
+    if r.status_code == 202:
+        deadline = time.monotonic() + timeout_s
+        job = r.json()
+        while job["state"] in ("queued", "running"):
+            assert time.monotonic() < deadline, job
+            time.sleep(0.2)
+            job = client.get(job["url"]).json()
+        assert job["state"] == "succeeded", job
+        r = client.get(job["result"]["url"])
+        assert r.status_code == 200, r.text
+        return r.json()  # type: ignore[no-any-return]
     assert r.status_code == 201, r.text
-    return r.json()
+    return r.json()  # type: ignore[no-any-return]

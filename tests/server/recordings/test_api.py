@@ -209,13 +209,24 @@ def test_delete_refused_while_a_fit_depends_on_it(client) -> None:  # type: igno
     assert counts(client) == (0, 0, 0)
 
 
-def test_registered_dependent_check_blocks_delete(client, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
-    from server.recordings import dependents
+def test_any_table_with_a_foreign_key_blocks_delete(client) -> None:  # type: ignore[no-untyped-def]
+    """Dependents are read from the database's foreign keys: a table no domain module knows counts too."""
+    from server.db import get_engine
 
     rid = upload(client, csv_bytes()).json()["id"]
-    monkeypatch.setattr(dependents, "_checks", {"campaign blocks": lambda _s, r: 3 if r == rid else 0})
+    with get_engine().begin() as conn:
+        conn.execute(
+            text(
+                "CREATE TABLE lab_notes (id INTEGER PRIMARY KEY, recording_id INTEGER REFERENCES recordings (id))"
+            )
+        )
+        conn.execute(text("INSERT INTO lab_notes (id, recording_id) VALUES (1, :r), (2, :r)"), {"r": rid})
     r = client.delete(f"/api/recordings/{rid}")
-    assert r.status_code == 409 and r.json()["detail"]["dependents"] == {"campaign blocks": 3}
+    assert r.status_code == 409 and r.json()["detail"]["dependents"] == {"lab_notes": 2}
+    assert "2 lab_notes" in r.json()["detail"]["message"]
+    with get_engine().begin() as conn:
+        conn.execute(text("DROP TABLE lab_notes"))
+    assert client.delete(f"/api/recordings/{rid}").status_code == 204
 
 
 def test_irregular_upload_keeps_time_and_resample_option(client) -> None:  # type: ignore[no-untyped-def]
@@ -457,15 +468,14 @@ def test_sqlite_write_lock_is_free_while_the_upload_is_parsed(
     """Workers heartbeat while big files are parsed: the upload must not hold SQLite's write lock then."""
     import sqlite3
 
-    from fastapi.testclient import TestClient
-
     from server.main import create_app
     from server.migrate import upgrade
-    from server.recordings import router
+    from server.recordings import service
+    from tests.auth_support import signed_in_client
 
     upgrade(sqlite_url)
     db_path = sqlite_url.removeprefix("sqlite:///")
-    real = router.read_recording
+    real = service.call_in_child  # the parse runs in a child process: probe as it is handed over
     seen: list[str] = []
 
     def probing_reader(*args, **kwargs):  # type: ignore[no-untyped-def]
@@ -478,8 +488,8 @@ def test_sqlite_write_lock_is_free_while_the_upload_is_parsed(
             other.close()
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(router, "read_recording", probing_reader)
-    with TestClient(create_app()) as c:
+    monkeypatch.setattr(service, "call_in_child", probing_reader)  # the upload use case lives in the service
+    with signed_in_client(create_app()) as c:
         first = upload(c, csv_bytes(seed=1))
         assert first.status_code == 201
         assert upload(c, csv_bytes(seed=1)).status_code == 409  # the pre-check still answers early
@@ -501,9 +511,11 @@ def test_hostile_form_fields(client) -> None:  # type: ignore[no-untyped-def]
 def test_multi_chunk_storage_and_windows_across_chunk_boundaries(
     client, monkeypatch: pytest.MonkeyPatch, shared_data: Path
 ) -> None:  # type: ignore[no-untyped-def]
-    from server.recordings import codec
+    from server.recordings import codec, service
 
     monkeypatch.setattr(codec, "CHUNK_SAMPLES", 1000)  # 77 chunks per channel instead of one
+    # ...which a parse in a child process would not see: parse in this process instead
+    monkeypatch.setattr(service, "call_in_child", lambda fn, *args, what: fn(*args))
     rid = upload(client, (shared_data / BELGIAN).read_bytes(), "b.rsp").json()["id"]
     ref = read_recording(shared_data / BELGIAN, "b.rsp").channels[3]
     x32 = ref.samples.astype(np.float32).astype(float)

@@ -72,12 +72,21 @@ def test_mat_errors() -> None:
 
 
 def test_decompression_bomb_is_refused_before_loading(monkeypatch: pytest.MonkeyPatch) -> None:
-    from server.recordings.readers import mat_reader
+    from server.config import get_settings
+    from server.errors import TooLarge
 
-    buf = io.BytesIO()
-    scipy.io.savemat(buf, {"a": np.zeros(200_000), "fs": 100.0}, do_compression=True)
-    assert len(buf.getvalue()) < 10_000  # zeros compress to almost nothing
-    monkeypatch.setattr(mat_reader, "MAX_DECODED_BYTES", 1_000_000)
-    buf.seek(0)
-    with pytest.raises(BadInput, match="declares 200001 values"):
-        read_recording(buf, "bomb.mat")
+    monkeypatch.setenv("ROADLAB_MAX_DECODED_BYTES", str(2**20))
+    get_settings.cache_clear()
+    try:
+        buf = io.BytesIO()
+        scipy.io.savemat(buf, {"a": np.zeros(200_000), "fs": 100.0}, do_compression=True)
+        assert len(buf.getvalue()) < 10_000  # zeros compress to almost nothing
+        buf.seek(0)
+        with pytest.raises(TooLarge, match="inflates to more than 1 MiB"):  # stopped while inflating
+            read_recording(buf, "bomb.mat")
+        buf = io.BytesIO()  # uncompressed, nested: counted by the arrays' dimensions at every depth
+        scipy.io.savemat(buf, {"s": {"t": {"a": np.zeros(70_000)}, "b": np.zeros(70_000)}, "fs": 1.0})
+        with pytest.raises(TooLarge, match="at least 140,00[01] values declared"):
+            read_recording(buf, "nested.mat")
+    finally:
+        get_settings.cache_clear()

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from roadlab_core.signal.decimate import min_max_envelope
 from server.recordings import codec
-from server.recordings.decimate import min_max_envelope
+from server.recordings.parsed import ParsedChannel, ParsedRecording
 from server.recordings.quality import analyse_time, assess_quality
-from server.recordings.readers.types import ParsedChannel, ParsedRecording
 from server.recordings.resample import make_uniform, resample_uniform
 
 

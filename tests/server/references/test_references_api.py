@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import io
+import time
 
 import numpy as np
 import pytest
 
-from server.signal.envelope import RigEnvelope
+from roadlab_core.signal.envelope import RigEnvelope
 from tests.server.fits.recording_helpers import FRONT, create_fit, displacement, upload_recording
 
 ENV = RigEnvelope()
@@ -119,12 +120,17 @@ def test_refusal_names_the_limit_and_scaling_fixes_it(client):
     )
     assert ok["usage"]["scale_limited_by"] == "velocity" and ok["usage"]["scale"] < 1
     assert max(ok["usage"]["peak_velocity_m_s"]) <= 0.05
-    target = make_reference(client, front_fit_id=fit["id"], target_peak_m=0.008)
+    slow = {"max_velocity_m_s": 0.199}  # binds before the acceleration limit on this content
+    target = make_reference(client, front_fit_id=fit["id"], target_peak_m=0.008, envelope=slow)
     assert target["usage"]["scale_limited_by"] == "target_peak"
     assert max(target["usage"]["excursion_m"]) == pytest.approx(0.008, rel=1e-6)
-    r = client.post("/api/references", json={"front_fit_id": fit["id"], "target_peak_m": 0.02})
+    r = client.post(
+        "/api/references", json={"front_fit_id": fit["id"], "target_peak_m": 0.02, "envelope": slow}
+    )
     assert r.status_code == 422 and "peak velocity" in r.text and "scale 3." in r.text
-    capped = make_reference(client, front_fit_id=fit["id"], target_peak_m=0.02, scale_to_velocity=True)
+    capped = make_reference(
+        client, front_fit_id=fit["id"], target_peak_m=0.02, scale_to_velocity=True, envelope=slow
+    )
     assert capped["usage"]["scale_limited_by"] == "velocity" and max(capped["usage"]["excursion_m"]) < 0.02
 
 
@@ -276,3 +282,59 @@ def test_incomplete_rows_give_4xx_not_5xx(client):
         rid = row.id
     r = client.get(f"/api/references/{rid}/samples")
     assert r.status_code == 422 and "no stored samples" in r.text
+
+
+def test_preview_builds_the_reference_without_storing_it(client):
+    """A dry run: the same usage as the stored reference and its samples, nothing stored; the same
+    refusal as creating it; ?async=true answers with a job whose result holds the preview."""
+    rec = upload_recording(client)
+    fit = create_fit(client, rec, start_s=2.0, end_s=12.0)
+    body = {"front_fit_id": fit["id"], "delay_s": 0.1, "fade_s": 0.5}
+    r = client.post("/api/references/preview", json=body)
+    assert r.status_code == 200, r.text
+    preview = r.json()
+    assert client.get("/api/references").json()["total"] == 0
+    ref = make_reference(client, **body)
+    assert preview["usage"] == ref["usage"] and preview["duration_s"] == ref["duration_s"]
+    assert preview["name"] == ref["name"] and preview["rear_delay_s"] == 0.1
+    t, x, v, a = (np.array(preview[k]) for k in ("t_s", "x_m", "v_m_s", "a_m_s2"))
+    assert 1000 <= t.size <= 2100 and x.shape == v.shape == a.shape == (t.size, 2)
+    np.testing.assert_allclose(np.diff(t), 1 / preview["rate_hz"], rtol=1e-9)
+    stored = client.get(f"/api/references/{ref['id']}/samples", params={"rate": preview["rate_hz"]}).json()
+    np.testing.assert_allclose(x, np.array(stored["x_m"]), atol=1e-12)
+    np.testing.assert_allclose(v, np.array(stored["v_m_s"]), atol=1e-9)
+    # the plotted peaks stay within the dense-grid peaks of `usage`
+    assert np.abs(v).max(axis=0) == pytest.approx(preview["usage"]["peak_velocity_m_s"], rel=0.05)
+    assert (np.abs(v).max(axis=0) <= np.array(preview["usage"]["peak_velocity_m_s"]) * (1 + 1e-9)).all()
+
+    refused = client.post("/api/references/preview", json={**body, "envelope": {"max_velocity_m_s": 0.05}})
+    assert refused.status_code == 422 and "exceeds the 0.05 m/s limit" in refused.json()["detail"]
+    job = client.post("/api/references/preview?async=true", json=body)
+    assert job.status_code == 202, job.text
+    for _ in range(600):
+        done = client.get(job.json()["url"]).json()
+        if done["state"] in ("succeeded", "failed"):
+            break
+        time.sleep(0.05)
+    assert done["state"] == "succeeded" and done["result"]["preview"]["usage"] == ref["usage"]
+    assert client.get("/api/references").json()["total"] == 1
+
+
+@pytest.fixture
+def small_decoded_cap(monkeypatch):
+    from tests.server.runs.lab import configure
+
+    configure(monkeypatch, max_decoded_bytes=2**20)
+
+
+def test_samples_past_the_decoded_cap_are_413(small_decoded_cap, client):
+    """`rate=100000&format=npz` of a whole reference (issue 15: 71 MB in one answer) is bounded by the
+    decoded-size cap, 9 float64 per sample; a range within it is served."""
+    rec = upload_recording(client)
+    fit = create_fit(client, rec, start_s=2.0, end_s=10.0)
+    rid = make_reference(client, front_fit_id=fit["id"], delay_s=0.1, fade_s=0.5)["id"]
+    r = client.get(f"/api/references/{rid}/samples", params={"rate": 100_000, "format": "npz"})
+    assert r.status_code == 413, r.text
+    assert "ROADLAB_MAX_DECODED_BYTES" in r.json()["detail"]
+    part = client.get(f"/api/references/{rid}/samples", params={"rate": 100_000, "format": "npz", "end": 0.1})
+    assert part.status_code == 200, part.text

@@ -7,18 +7,17 @@ import io
 import numpy as np
 import pytest
 
-from server.signal.envelope import RigEnvelope
+from roadlab_core.signal.envelope import RigEnvelope
 
 
 @pytest.fixture
 def sqlite_client(sqlite_url):
-    from fastapi.testclient import TestClient
-
     from server.main import create_app
     from server.migrate import upgrade
+    from tests.auth_support import signed_in_client
 
     upgrade(sqlite_url)
-    with TestClient(create_app()) as c:
+    with signed_in_client(create_app()) as c:
         yield c
 
 
@@ -41,7 +40,7 @@ def test_belgian_block_needs_velocity_scaling(sqlite_client, shared_data):
     assert refused.status_code == 422
     assert (
         "peak velocity" in refused.json()["detail"]
-        and "0.199 m/s limit at scale 1" in refused.json()["detail"]
+        and f"{RigEnvelope().max_velocity_m_s:.3g} m/s limit at scale 1" in refused.json()["detail"]
     )
 
     ref = c.post("/api/references", json={"front_fit_id": fit["id"], "scale_to_velocity": True}).json()

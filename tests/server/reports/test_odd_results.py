@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from server.signal.run_recording import RunRecording
+from roadlab_core.wire.run_recording import RunRecording
 from tests.server.runs.lab import Lab, make_recording, make_reference
 
 N = 1200

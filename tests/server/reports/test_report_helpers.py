@@ -1,4 +1,4 @@
-"""Pure helpers of the run report: JSON sanitising, decimation, drift slope."""
+"""Pure helpers of the run report: decimation, drift slope (JSON sanitising: tests/roadlab_core)."""
 
 from __future__ import annotations
 
@@ -8,29 +8,7 @@ import numpy as np
 import pytest
 
 from server.reports.campaign_report import drift_slope
-from server.reports.run_report import decimation_indices, json_safe
-
-
-def test_json_safe_replaces_non_finite_everywhere_and_keeps_ints() -> None:
-    value = {
-        "a": [1.0, math.nan, math.inf],
-        "b": np.array([[1.0, -np.inf], [2.0, 3.0]]),
-        "c": [1, 2, 3],
-        "d": np.int64(4),
-        "e": [{"x": np.float64("nan")}, "s", None],
-        "f": np.array([True, False]),
-        7: math.nan,
-    }
-    assert json_safe(value) == {
-        "a": [1.0, None, None],
-        "b": [[1.0, None], [2.0, 3.0]],
-        "c": [1, 2, 3],
-        "d": 4,
-        "e": [{"x": None}, "s", None],
-        "f": [True, False],
-        "7": None,
-    }
-    assert type(json_safe([1, 2])[0]) is int
+from server.reports.run_report import decimation_indices
 
 
 @pytest.mark.parametrize("n", [0, 1, 999, 1000, 1001, 5000, 123457])

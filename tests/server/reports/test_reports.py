@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 
@@ -152,3 +153,34 @@ def test_campaign_report_drift_and_totals(client) -> None:
     block = report["blocks"][0]
     assert block["completed"] == 5 and len(block["runs"]) == 5
     assert block["runs"][2]["table3"]["rear"]["max_error_m"] == pytest.approx(AMP_M + 2e-4, rel=1e-9)
+
+
+def test_response_channels_reach_the_report_and_the_downloads(client) -> None:
+    lab = Lab(client)
+    base = make_recording(n=2000)
+    t = base.t_s
+    acc = np.column_stack(
+        [3.0 * np.sin(2 * np.pi * 5 * t), np.full(t.size, -0.5)]
+    )  # rms 3/sqrt(2); mean -0.5
+    rec = dataclasses.replace(
+        base,
+        response=acc,
+        response_names=("wheel_pan_front_acc", "bike_pitch_rate"),
+        response_units=("m/s^2", "rad/s"),
+    )
+    run_id = _finish_one(lab, lab.rig()["id"], rec)
+    response = client.get(f"/api/runs/{run_id}/report").json()["response"]
+    front = response["wheel_pan_front_acc"]
+    assert front["unit"] == "m/s^2" and front["n"] == 2000
+    assert front["rms"] == pytest.approx(3.0 / math.sqrt(2.0), rel=1e-3)  # 10 whole periods of 5 Hz
+    assert front["peak_abs"] == pytest.approx(3.0, rel=1e-3)
+    assert (
+        response["bike_pitch_rate"]["mean"] == pytest.approx(-0.5)
+        and response["bike_pitch_rate"]["unit"] == "rad/s"
+    )
+    r = client.get(f"/api/runs/{run_id}/channels", params={"format": "csv"})
+    header = r.text.splitlines()[0].split(",")
+    table = np.loadtxt(io.StringIO(r.text), delimiter=",", skiprows=1)
+    col = {name: table[:, i] for i, name in enumerate(header)}
+    np.testing.assert_allclose(col["wheel_pan_front_acc [m/s^2]"], acc[:, 0], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(col["bike_pitch_rate [rad/s]"], acc[:, 1], rtol=1e-8)

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
 
+from roadlab_core.rig_description import DEFAULTS
+from roadlab_core.signal.envelope import Hydraulics
 from tests.server.runs.lab import Lab, make_reference
 
 
@@ -19,12 +20,29 @@ def test_defaults_are_the_papers_rig(client) -> None:
         "mid_stroke_m": 0.0625,
         "piston_diameter_m": 0.080,
         "rod_diameter_m": 0.056,
+        "double_rod": DEFAULTS["double_rod"],  # the simulated rig's default cylinder
     }
-    # Velocity: 60 l/min at the 70 bar design drop over the cap-side area (independent arithmetic).
-    assert lim["max_velocity_m_s"] == pytest.approx(1.0e-3 / (math.pi / 4 * 0.080**2), rel=1e-9)
+    # Velocity: the default plant's envelope (its derivation is tested in tests/roadlab_core/signal/test_envelope.py)
+    assert lim["max_velocity_m_s"] == pytest.approx(Hydraulics().max_velocity_m_s, rel=1e-12)
+    assert lim["max_acceleration_m_s2"] == pytest.approx(Hydraulics().max_acceleration_m_s2, rel=1e-12)
     assert lim["pressure_max_pa"] > 210e5
     assert rig["kind"] == "sim" and rig["plant"] == {} and rig["link_address"] is None
     assert rig["utilisation"]["busy"] is False and rig["utilisation"]["current_run_id"] is None
+
+
+@pytest.mark.parametrize("double_rod", [False, True])
+def test_a_udp_rigs_limits_are_those_of_the_cylinder_its_geometry_describes(client, double_rod: bool) -> None:
+    geometry = {"piston_diameter_m": 0.080, "rod_diameter_m": 0.056, "double_rod": double_rod}
+    rig = Lab(client).rig(f"udp-{double_rod}", kind="udp", geometry=geometry)
+    assert rig["geometry"]["double_rod"] is double_rod
+    # the oracle: the envelope of a simulated plant with this cylinder
+    hyd = Hydraulics.from_plant({"double_rod": double_rod})
+    assert rig["limits"]["max_velocity_m_s"] == pytest.approx(hyd.max_velocity_m_s, rel=1e-9)
+    assert rig["limits"]["max_acceleration_m_s2"] == pytest.approx(hyd.max_acceleration_m_s2, rel=1e-9)
+    given = Lab(client).rig(
+        f"udp-given-{double_rod}", kind="udp", geometry=geometry, limits={"max_velocity_m_s": 0.1}
+    )
+    assert given["limits"]["max_velocity_m_s"] == 0.1  # a given limit stays
 
 
 BAD_RIGS = [

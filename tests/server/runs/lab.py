@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from roadlab_core.wire.run_recording import RunRecording
 from server.db import new_session, utcnow
-from server.signal.run_recording import RunRecording
+from tests.auth_support import worker_headers, worker_headers_for_run
 
 MID_M = 0.0625  # default rig mid-stroke [m]
 
@@ -33,7 +34,7 @@ def usage(
 
 
 def make_reference(duration_s: float = 3.0, **peaks: float) -> int:
-    """Insert a rig reference row directly (as H3's service would store it); its id."""
+    """Insert a rig reference row directly (as the references service would store it); its id."""
     from server.references.models import RigReference
 
     session = new_session()
@@ -100,6 +101,19 @@ class Lab:
 
     def __init__(self, client: Any) -> None:
         self.c = client
+        self._worker_rigs: dict[int, str] = {}  # worker id -> its rig's name (for its worker token)
+
+    def worker_headers(self, rig_name: str) -> dict[str, str]:
+        """A worker token bound to `rig_name`: only such a token may call the worker protocol."""
+        return worker_headers(rig_name)
+
+    def adopt_worker(self, worker_id: int, rig_name: str) -> None:
+        """A worker registered elsewhere: claim for it with its rig's worker token."""
+        self._worker_rigs[worker_id] = rig_name
+
+    def run_headers(self, run_id: int) -> dict[str, str]:
+        """The worker token of the run's rig."""
+        return worker_headers_for_run(self.c, run_id)
 
     def rig(self, name: str = "sim-1", kind: str = "sim", **fields: Any) -> dict[str, Any]:
         body = {"name": name, "kind": kind, **fields}
@@ -129,23 +143,30 @@ class Lab:
                 "pid": 1,
                 "software_version": "t",
             },
+            headers=self.worker_headers(rig_name),
         )
         assert r.status_code == 201, r.text
-        return int(r.json()["worker_id"])
+        worker_id = int(r.json()["worker_id"])
+        self._worker_rigs[worker_id] = rig_name
+        return worker_id
 
     def claim(self, worker_id: int) -> dict[str, Any] | None:
-        r = self.c.post(f"/api/workers/{worker_id}/claim")
+        rig_name = self._worker_rigs.get(worker_id)
+        headers = self.worker_headers(rig_name) if rig_name else None
+        r = self.c.post(f"/api/workers/{worker_id}/claim", headers=headers)
         assert r.status_code in (200, 204), r.text
         return None if r.status_code == 204 else r.json()
 
     def start(self, run_id: int, token: str) -> Any:
-        return self.c.post(f"/api/runs/{run_id}/start", json={"lease_token": token})
+        return self.c.post(
+            f"/api/runs/{run_id}/start", json={"lease_token": token}, headers=self.run_headers(run_id)
+        )
 
     def heartbeat(self, run_id: int, token: str, **progress: Any) -> Any:
         body: dict[str, Any] = {"lease_token": token}
         if progress:
             body["progress"] = progress
-        return self.c.post(f"/api/runs/{run_id}/heartbeat", json=body)
+        return self.c.post(f"/api/runs/{run_id}/heartbeat", json=body, headers=self.run_headers(run_id))
 
     def upload(
         self,
@@ -168,6 +189,7 @@ class Lab:
             f"/api/runs/{run_id}/result",
             data={"meta": json.dumps(meta)},
             files={"recording": ("recording.npz", data, "application/octet-stream")},
+            headers=self.run_headers(run_id),
         )
 
     def execute_next(

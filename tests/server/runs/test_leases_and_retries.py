@@ -134,15 +134,14 @@ def test_a_run_the_operator_aborted_is_not_retried_when_its_worker_is_lost(clien
 
 def test_server_restart_grants_runs_in_flight_a_fresh_lease(database_url: str, monkeypatch) -> None:
     """A worker that retried through a server outage longer than its lease keeps its run."""
-    from fastapi.testclient import TestClient
-
     from server.main import create_app
     from server.migrate import upgrade
     from server.runs.models import Run
+    from tests.auth_support import signed_in_client
 
     configure(monkeypatch, lease_seconds=30.0)
     upgrade(database_url)
-    with TestClient(create_app()) as first:
+    with signed_in_client(create_app()) as first:
         lab = Lab(first)
         run = lab.run(lab.rig()["id"], make_reference())
         claim = lab.claim(lab.register())
@@ -152,7 +151,7 @@ def test_server_restart_grants_runs_in_flight_a_fresh_lease(database_url: str, m
     session.get(Run, run["id"]).lease_expires_at = utcnow() - timedelta(seconds=5)
     session.commit()
     session.close()
-    with TestClient(create_app()) as second:
+    with signed_in_client(create_app()) as second:
         lab = Lab(second)
         got = lab.get_run(run["id"])
         assert got["state"] == "running"

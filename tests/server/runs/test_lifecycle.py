@@ -132,16 +132,18 @@ def test_abort_queued_and_running(client) -> None:
 def test_envelope_pre_check_refuses_with_reasons(client) -> None:
     lab = Lab(client)
     rig = lab.rig()
+    v_max = rig["limits"]["max_velocity_m_s"]  # derived from the default plant's valve and areas
+    a_max = rig["limits"]["max_acceleration_m_s2"]
     cases = {
         "stroke": make_reference(x_max_m=0.122),  # beyond 125 mm - 5 mm margin
-        "velocity": make_reference(v_m_s=0.25),
-        "acceleration": make_reference(a_m_s2=400.0),
+        "velocity": make_reference(v_m_s=1.2 * v_max),
+        "acceleration": make_reference(a_m_s2=1.5 * a_max),
     }
     for what, ref in cases.items():
         r = client.post("/api/runs", json={"rig_id": rig["id"], "reference_id": ref})
         assert r.status_code == 422, what
         assert what in r.json()["detail"] or (what == "stroke" and "stroke with margin" in r.json()["detail"])
-    ok = make_reference(v_m_s=0.15)
+    ok = make_reference(v_m_s=0.6 * v_max)
     # tightening is fine, loosening is refused, and tightening below the reference's peak is refused
     lab.run(rig["id"], ok, limits={"following_error_m": 0.01})
     r = client.post(
@@ -173,3 +175,20 @@ def test_list_filters_and_pagination(client) -> None:
     assert client.get("/api/runs", params={"state": "queued"}).json()["total"] == 3
     assert client.get("/api/runs", params={"state": "nonsense"}).status_code == 422
     assert client.get("/api/runs/424242").status_code == 404
+
+
+def test_default_controller_is_the_worker_default_and_pid_dp_is_a_choice(client) -> None:
+    # the server's default is the worker's presets.DEFAULT (backstepping: the best on held-out rigs with no
+    # limit cycle and the margin, benchmarks/robustness.py); pid-dp is the industrial baseline
+    from rig_worker.controllers.presets import DEFAULT
+
+    lab = Lab(client)
+    rig = lab.rig("sim-1")
+    ref = make_reference(duration_s=2.0)
+    default = lab.run(rig["id"], ref)
+    assert default["controller"]["kind"] == DEFAULT == "backstepping"
+    dp = lab.run(rig["id"], ref, controller={"kind": "pid-dp"})
+    assert dp["controller"]["kind"] == "pid-dp"
+    worker = lab.register()
+    kinds = {lab.claim(worker)["controller"]["kind"] for _ in range(2)}
+    assert kinds == {DEFAULT, "pid-dp"}

@@ -56,3 +56,20 @@ def test_models_match_the_migration(database_url: str) -> None:
 
     mine = [d for d in diffs if table_of(d) in MY_TABLES]
     assert mine == []
+
+
+def _checks(url: str) -> list[str]:
+    engine = create_engine(url)
+    try:
+        return [str(c["sqltext"]) for c in inspect(engine).get_check_constraints("runs")]
+    finally:
+        engine.dispose()
+
+
+def test_0006_admits_pid_dp_and_its_downgrade_does_not(database_url: str) -> None:
+    upgrade(database_url)
+    assert any("'pid-dp'" in c and "'backstepping'" in c for c in _checks(database_url))
+    downgrade(database_url, "0005_jobs")
+    checks = _checks(database_url)
+    assert not any("pid-dp" in c for c in checks) and any("'backstepping'" in c for c in checks)
+    upgrade(database_url)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from server.signal.reference import ReferenceSamples
+from roadlab_core.wire.reference_samples import ReferenceSamples
 from tests.server.runs.lab import Lab
 
 

@@ -22,7 +22,9 @@ def _run_rows() -> int:
 
 
 def _release(lab: Lab, run_id: int, token: str):  # type: ignore[no-untyped-def]
-    return lab.c.post(f"/api/runs/{run_id}/release", json={"lease_token": token})
+    return lab.c.post(
+        f"/api/runs/{run_id}/release", json={"lease_token": token}, headers=lab.run_headers(run_id)
+    )
 
 
 def test_release_requeues_without_a_retry_and_the_old_lease_is_dead(client) -> None:
@@ -90,8 +92,12 @@ def test_release_is_refused_once_started_or_with_another_token(client) -> None:
     assert lab.get_run(run["id"])["state"] == "running"
     assert lab.heartbeat(run["id"], token).status_code == 200  # the lease survives the refusal
 
-    assert client.post("/api/runs/999999/release", json={"lease_token": token}).status_code == 404
-    assert client.post(f"/api/runs/{run['id']}/release", json={}).status_code == 422
+    headers = lab.run_headers(run["id"])
+    assert (
+        client.post("/api/runs/999999/release", json={"lease_token": token}, headers=headers).status_code
+        == 404
+    )
+    assert client.post(f"/api/runs/{run['id']}/release", json={}, headers=headers).status_code == 422
 
 
 def test_releasing_a_run_the_operator_aborted_ends_it_aborted(client) -> None:

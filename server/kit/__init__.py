@@ -1,0 +1,1 @@
+"""Shared plumbing of the server's domains: repository helpers, dependents, validation messages."""
