@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -29,7 +30,7 @@ from server.fatigue import router as fatigue_router
 from server.fits import router as fits_router
 from server.fits import service as fits_service
 from server.jobs import router as jobs_router
-from server.jobs.runner import runner, stop_runner
+from server.jobs.runner import hold_runner, stop_runner
 from server.recordings import router as recordings_router
 from server.references import router as references_router
 from server.reports import router as reports_router
@@ -74,12 +75,12 @@ def health(session: SessionDep) -> dict[str, str | int | None]:
 @asynccontextmanager
 async def _lifespan(_app: FastAPI) -> AsyncIterator[None]:
     size_thread_pool()
-    runner()  # start the job runner: jobs queued before a restart are run (again)
+    jobs_url = hold_runner()  # jobs queued before a restart are run (again)
     try:
         async with background_reaper():  # interrupts runs whose lease expired
             yield
     finally:
-        stop_runner(get_settings().resolved_database_url)
+        await asyncio.to_thread(stop_runner, jobs_url)
 
 
 def _install_docs(app: FastAPI) -> None:

@@ -185,9 +185,17 @@ class JobRunner:
     def start(self) -> None:
         self._thread.start()
 
-    def stop(self) -> None:
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """Stop dispatching and kill running jobs' processes, then wait for the threads: a job
+        cut short keeps its lease and is run again when a server starts on this database."""
         self._stop.set()
         self._wake.set()
+        with self._lock:
+            threads = [self._thread, *self._running.values()]
+        deadline = time.monotonic() + timeout_s
+        for t in threads:
+            if t.is_alive() and t is not threading.current_thread():
+                t.join(max(0.0, deadline - time.monotonic()))
 
     def wake(self) -> None:
         self._wake.set()
@@ -309,6 +317,11 @@ class JobRunner:
                     outcome = msg
             if outcome is not None or (proc.sentinel in ready and not receiver.poll()):
                 break
+            if self._stop.is_set():  # the server stops: the expired lease re-queues the job
+                proc.kill()
+                proc.join(timeout=10)
+                receiver.close()
+                return
             now = time.monotonic()
             elapsed = now - started
             if self._cancel_requested(job.id, now - last_renew >= lease_s / 4):
@@ -408,6 +421,7 @@ def _drop_input(job: Job) -> None:
 
 
 _runners: dict[str, JobRunner] = {}
+_holders: dict[str, int] = {}  # lifespans holding each runner: the last one out stops it
 _runners_lock = threading.Lock()
 
 
@@ -422,8 +436,22 @@ def runner() -> JobRunner:
         return current
 
 
-def stop_runner(url: str) -> None:
+def hold_runner() -> str:
+    """Start (or share) the runner of the configured database for a server's lifespan."""
+    runner()
+    url = get_settings().resolved_database_url
     with _runners_lock:
+        _holders[url] = _holders.get(url, 0) + 1
+    return url
+
+
+def stop_runner(url: str) -> None:
+    """Release a lifespan's hold; the last one stops the runner and waits for its threads."""
+    with _runners_lock:
+        _holders[url] = _holders.get(url, 1) - 1
+        if _holders[url] > 0:
+            return
+        del _holders[url]
         current = _runners.pop(url, None)
     if current is not None:
         current.stop()
