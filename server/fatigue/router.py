@@ -19,7 +19,11 @@ router = APIRouter(tags=["fatigue"], dependencies=[ViewerDep])
 
 async def _damage(session: Any, subject: str, subject_id: int, settings: DamageSettings, store: bool) -> Any:
     """Counted in a child process on a read-only session (no request thread computes, no write lock
-    is held meanwhile), then stored in the request's short transaction when `store`."""
+    is held meanwhile), then stored in the request's short transaction when `store`. A missing
+    record (404) or a stored result is answered first, without a child."""
+    hit = await run_in_threadpool(service.stored_result, session, subject, subject_id, settings)
+    if hit is not None:
+        return hit
     computed = await run_in_threadpool(
         call_in_child, service.compute_in_child, subject, subject_id, settings, what="the damage count"
     )

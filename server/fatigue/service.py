@@ -84,15 +84,24 @@ def recording_damage(
     )
 
 
-def _recording(session: Session, recording_id: int, settings: DamageSettings) -> Computed:
+# (key, the stored result or None): the cheap look-up before a count, NotFound for a missing record
+Lookup = tuple[str, dict[str, Any] | None]
+
+
+def _recording_lookup(session: Session, recording_id: int, settings: DamageSettings) -> Lookup:
     rec = recordings.get_recording(session, recording_id)
     units = ";".join(f"{c.name}={c.unit}" for c in rec.channels)
     key = _key(f"{rec.created_at.isoformat()}|{units}", settings)
-    head = {"recording_id": recording_id}
     if is_default(settings) and rec.damage is not None:
-        return key, {**head, **rec.damage, "stored": True}, True
-    if (hit := _stored(session, "recording", recording_id, key)) is not None:
+        return key, {"recording_id": recording_id, **rec.damage, "stored": True}
+    return key, _stored(session, "recording", recording_id, key)
+
+
+def _recording(session: Session, recording_id: int, settings: DamageSettings) -> Computed:
+    key, hit = _recording_lookup(session, recording_id, settings)
+    if hit is not None:
         return key, hit, True
+    head = {"recording_id": recording_id}
     channels = recordings.load_recording_channels(session, recording_id)
     result = recording_result(((c.name, c.unit, c.samples, c.sample_rate_hz) for c in channels), settings)
     return key, {**head, **result}, False
@@ -107,14 +116,20 @@ def reference_damage(
     )
 
 
-def _reference(session: Session, reference_id: int, settings: DamageSettings) -> Computed:
+def _reference_lookup(session: Session, reference_id: int, settings: DamageSettings) -> Lookup:
     row = references.get_reference(session, reference_id)
     key = _key(row.created_at.isoformat(), settings)
-    head = {"reference_id": reference_id}
     if is_default(settings) and row.damage is not None:
-        return key, {**head, **row.damage, "stored": True}, True
-    if (hit := _stored(session, "reference", reference_id, key)) is not None:
+        return key, {"reference_id": reference_id, **row.damage, "stored": True}
+    return key, _stored(session, "reference", reference_id, key)
+
+
+def _reference(session: Session, reference_id: int, settings: DamageSettings) -> Computed:
+    key, hit = _reference_lookup(session, reference_id, settings)
+    if hit is not None:
         return key, hit, True
+    row = references.get_reference(session, reference_id)
+    head = {"reference_id": reference_id}
     result = reference_result(
         references.shaped_reference(session, reference_id),
         kind=row.kind,
@@ -133,17 +148,22 @@ def run_damage(
     return store_computed(session, "run", run_id, _run(session, run_id, settings), store)
 
 
-def _run(session: Session, run_id: int, settings: DamageSettings) -> Computed:
+def _run_lookup(session: Session, run_id: int, settings: DamageSettings) -> Lookup:
     run = runs.get_run(session, run_id)
     stored = runs.result_of(session, run_id)
     if stored is None:
         raise NotFound(f"run {run_id} has no result yet (it is {run.state})")
     key = _key(f"{run.created_at.isoformat()}|{stored.uploaded_at.isoformat()}", settings)
-    head = {"run_id": run_id, "state": run.state}
     if is_default(settings) and stored.damage is not None:
-        return key, {**head, **stored.damage, "stored": True}, True
-    if (hit := _stored(session, "run", run_id, key)) is not None:
+        return key, {"run_id": run_id, "state": run.state, **stored.damage, "stored": True}
+    return key, _stored(session, "run", run_id, key)
+
+
+def _run(session: Session, run_id: int, settings: DamageSettings) -> Computed:
+    key, hit = _run_lookup(session, run_id, settings)
+    if hit is not None:
         return key, hit, True
+    head = {"run_id": run_id, "state": runs.get_run(session, run_id).state}
     _, rec = reports.run_recording(session, run_id)
     if rec.t_s.size < 2:
         raise BadInput(f"run {run_id} recorded fewer than 2 ticks: nothing to count")
@@ -151,6 +171,17 @@ def _run(session: Session, run_id: int, settings: DamageSettings) -> Computed:
 
 
 _COMPUTE = {"recording": _recording, "reference": _reference, "run": _run}
+_LOOKUP = {"recording": _recording_lookup, "reference": _reference_lookup, "run": _run_lookup}
+
+
+def stored_result(
+    session: Session, subject: str, subject_id: int, settings: DamageSettings
+) -> dict[str, Any] | None:
+    """The stored result for these settings, None when it must be counted; NotFound (404) for a
+    missing record or a run without a result, so a bad id never costs a child process."""
+    return _LOOKUP[subject](session, subject_id, settings)[1]
+
+
 _HEADS = {"recording": ("recording_id",), "reference": ("reference_id",), "run": ("run_id", "state")}
 
 
