@@ -13,7 +13,7 @@ from server.auth.models import ApiToken, BrowserSession, User
 from server.auth.principal import ROLE_RANK, WORKER, Principal, lower_role
 from server.auth.schemas import TokenRead, UserCreate, UserRead, UserUpdate
 from server.config import get_settings
-from server.db import utcnow
+from server.db import new_session, utcnow
 from server.errors import BadInput, Conflict, NotFound, Unauthorized
 
 USER_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._@-]{0,63}$")
@@ -28,16 +28,22 @@ def _user(session: Session, name: str) -> User:
     return user
 
 
+# argon2 (tens of ms, 64 MiB) runs before a function's first statement on `session`: on SQLite a
+# request's write session takes the write lock at its first statement and holds it to the commit.
+def _new_hash(password: str | None) -> str | None:
+    if password is None:
+        return None
+    if problem := credentials.password_problem(password):
+        raise BadInput(problem)
+    return credentials.hash_password(password)
+
+
 def create_user(session: Session, body: UserCreate, by: str | None) -> User:
     if not USER_NAME.match(body.name):
         raise BadInput("a user name is 1-64 letters, digits or ._@- and starts with a letter or digit")
+    password_hash = _new_hash(body.password)  # before the write lock (above)
     if repository.user_by_name(session, body.name) is not None:
         raise Conflict(f"user {body.name!r} exists")
-    password_hash = None
-    if body.password is not None:
-        if problem := credentials.password_problem(body.password):
-            raise BadInput(problem)
-        password_hash = credentials.hash_password(body.password)
     user = User(
         name=body.name,
         role=body.role,
@@ -51,13 +57,12 @@ def create_user(session: Session, body: UserCreate, by: str | None) -> User:
 
 
 def update_user(session: Session, user_id: int, body: UserUpdate) -> User:
+    password_hash = _new_hash(body.password)  # before the write lock (above)
     user = repository.get_user(session, user_id)
     if user is None:
         raise NotFound(f"user {user_id} does not exist")
-    if body.password is not None:
-        if problem := credentials.password_problem(body.password):
-            raise BadInput(problem)
-        user.password_hash = credentials.hash_password(body.password)
+    if password_hash is not None:
+        user.password_hash = password_hash
         repository.delete_sessions_of(session, user.id)  # a new password signs every browser out
     if body.role is not None:
         user.role = body.role
@@ -192,14 +197,25 @@ def principal_from_token(session: Session, secret: str, client: str) -> Principa
 
 # ---- browser sessions -------------------------------------------------------------------------
 def login(session: Session, user_name: str, password: str, client: str) -> tuple[Principal, str, str]:
-    """Check the password; a new browser session: (principal, cookie secret, CSRF token)."""
-    user = repository.user_by_name(session, user_name)
-    ok = credentials.verify_password(user.password_hash if user else None, password)
-    if user is None or not ok or not user.active:
+    """Check the password; a new browser session: (principal, cookie secret, CSRF token).
+
+    The hash is looked up on a read-only session of its own and verified (and renewed when the
+    hasher's parameters changed) before `session`'s first statement, so the write lock is held
+    only for the few rows written."""
+    with new_session(read_only=True) as lookup:
+        found = repository.user_by_name(lookup, user_name)
+        known = (found.id, found.password_hash, found.active) if found is not None else None
+    ok = credentials.verify_password(known[1] if known else None, password)
+    if known is None or not ok or not known[2]:
         raise Unauthorized("wrong user name or password")
-    assert user.password_hash is not None  # verify_password is False without one
-    if credentials.needs_rehash(user.password_hash):
-        user.password_hash = credentials.hash_password(password)
+    verified = known[1]
+    assert verified is not None  # verify_password is False without one
+    rehash = credentials.hash_password(password) if credentials.needs_rehash(verified) else None
+    user = repository.get_user(session, known[0])  # the write lock from here
+    if user is None or not user.active or user.password_hash != verified:
+        raise Unauthorized("wrong user name or password")  # changed, disabled or deleted meanwhile
+    if rehash is not None:
+        user.password_hash = rehash
     now = utcnow()
     repository.delete_expired_sessions(session, now)
     secret, csrf = credentials.new_token(), secrets.token_urlsafe(32)
