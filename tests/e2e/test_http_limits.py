@@ -1,8 +1,10 @@
 """HTTP-layer limits of `roadlab serve` (issue 15): a huge header line is refused at once, a client
-that trickles its request head or pauses its body is cut off, and the server keeps answering."""
+that trickles its request head or pauses its body is cut off, a chunked upload is refused as soon as
+it passes the upload cap, and the server keeps answering."""
 
 from __future__ import annotations
 
+import select
 import socket
 import time
 from collections.abc import Iterator
@@ -12,12 +14,18 @@ import pytest
 
 from tests.e2e.harness import ServerProcess
 
+UPLOAD_CAP = 1 << 20  # bytes
+
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
     srv = ServerProcess(
         tmp_path_factory.mktemp("limits"),
-        env_extra={"ROADLAB_HEADER_TIMEOUT_S": "1.0", "ROADLAB_BODY_IDLE_TIMEOUT_S": "1.0"},
+        env_extra={
+            "ROADLAB_HEADER_TIMEOUT_S": "1.0",
+            "ROADLAB_BODY_IDLE_TIMEOUT_S": "1.0",
+            "ROADLAB_MAX_UPLOAD_BYTES": str(UPLOAD_CAP),
+        },
     )
     srv.start()
     yield srv
@@ -96,3 +104,38 @@ def test_keep_alive_requests_are_not_cut_by_the_head_deadline(server: ServerProc
         for _ in range(3):
             assert http.get("/api/health").status_code == 200
             time.sleep(0.6)  # below keep-alive (5 s); total beyond the 1 s head deadline
+
+
+def test_a_chunked_upload_is_refused_once_it_passes_the_cap(server: ServerProcess) -> None:
+    """No Content-Length: the server counts the body as it arrives and answers 413 at the chunk that
+    passes the cap, while the client is still sending (it does not read on to the end first)."""
+    token = server.create_admin().encode()
+    sock = _connect(server)
+    boundary = b"b0undary"
+    sock.sendall(
+        b"POST /api/recordings HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\n"
+        b"Authorization: Bearer " + token + b"\r\n"
+        b"Content-Type: multipart/form-data; boundary=" + boundary + b"\r\n\r\n"
+    )
+    head = (
+        b"--" + boundary + b'\r\nContent-Disposition: form-data; name="file"; filename="a.csv"\r\n\r\nt,az\n'
+    )
+    chunk = b"0.001,1.0\n" * 6554  # 64 KiB of CSV rows
+    sent, limit = 0, 64 * UPLOAD_CAP  # the client would send 64 times the cap
+    answered = False
+    try:
+        for part in [head] + [chunk] * (limit // len(chunk)):
+            sock.sendall(b"%x\r\n%s\r\n" % (len(part), part))
+            sent += len(part)
+            if select.select([sock], [], [], 0)[0]:
+                answered = True
+                break
+    except (BrokenPipeError, ConnectionResetError):
+        answered = True  # the server answered and closed while we were sending
+    answer = _read_all(sock, 5.0)
+    sock.close()
+    assert answered and answer.startswith(b"HTTP/1.1 413"), (sent, answer[:200])
+    assert b"ROADLAB_MAX_UPLOAD_BYTES" in answer
+    # the cap plus what the loopback socket buffers hold, far below what the client meant to send
+    assert sent < limit // 2, sent
+    assert httpx.get(f"{server.url}/api/health", timeout=5).status_code == 200
