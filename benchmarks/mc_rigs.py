@@ -104,8 +104,10 @@ def training_rigs(n: int) -> list[PlantParams]:
     return [random_rig(TRAINING_SEED + k) for k in range(n)]
 
 
-def heldout_rigs(n: int) -> list[PlantParams]:
-    return [random_rig(HELDOUT_SEED + k) for k in range(n)]
+def heldout_rigs(n: int, first: int = 0) -> list[PlantParams]:
+    """Held-out rigs first .. first + n - 1 (seeds HELDOUT_SEED + k). Rigs 0-19 were looked at while
+    the slow-corner stress rigs were chosen; rigs from 20 on are the fresh set."""
+    return [random_rig(HELDOUT_SEED + k) for k in range(first, first + n)]
 
 
 def stress_rig(base: PlantParams | None = None) -> PlantParams:
@@ -114,6 +116,45 @@ def stress_rig(base: PlantParams | None = None) -> PlantParams:
     return dataclasses.replace(
         rig, valve_gain_factor=1.5 * rig.valve_gain_factor, io_delay_ticks=rig.io_delay_ticks + 1
     )
+
+
+def corner_rigs(base: PlantParams | None = None) -> dict[str, PlantParams]:
+    """The slow corner of the documented ranges (RANGES), for the stability requirement.
+
+    The slowest, least damped valve (50 Hz, zeta 0.5) with the longest loop delay (2 ticks + 0.99)
+    and the highest valve gain (x1.25), once on soft hydraulics with the most friction and valve
+    imperfection (dead volume 0.2 l, Coulomb 600 N, hysteresis 0.5 %, threshold 0.2 %) and once on
+    stiff ones (dead volume 0.05 l, catalogue oil, no hose, Coulomb 150 N, viscous 1000 N s/m).
+    Values come from the range table, not from a rig of a held-out set; the soft side was chosen
+    after diagnosing held-out rig 12 (54 Hz, 2.74 ticks, 0.2 l, 454 N: a 30 Hz limit cycle of the
+    presets whose stress rigs all had 1-2 ticks), so it is judged on FRESH held-out rigs
+    (`heldout_rigs(n, first=20)`), never on the set that showed it."""
+    rig = base or DIFFERENTIAL
+    lim = {r.key: r for r in RANGES}
+    slow = dataclasses.replace(
+        rig,
+        valve_freq_hz=lim["valve_freq_hz"].lo,
+        valve_zeta=lim["valve_zeta"].lo,
+        io_delay_ticks=int(lim["io_delay_ticks"].hi),
+        io_delay_fraction=lim["io_delay_fraction"].hi,
+        valve_gain_factor=lim["valve_gain_factor"].hi,
+    )
+    soft = dataclasses.replace(
+        slow,
+        dead_volume_m3=lim["dead_volume_m3"].hi,
+        coulomb_friction_n=lim["coulomb_friction_n"].hi,
+        valve_hysteresis=lim["valve_hysteresis"].hi,
+        valve_threshold=lim["valve_threshold"].hi,
+    )
+    stiff = dataclasses.replace(
+        slow,
+        dead_volume_m3=lim["dead_volume_m3"].lo,
+        bulk_modulus_factor=lim["bulk_modulus_factor"].hi,
+        hose_volume_m3=lim["hose_volume_m3"].lo,
+        coulomb_friction_n=lim["coulomb_friction_n"].lo,
+        viscous_friction_n_s_m=lim["viscous_friction_n_s_m"].lo,
+    )
+    return {"slow-soft": soft, "slow-stiff": stiff}
 
 
 # ---- roads -------------------------------------------------------------------------------------

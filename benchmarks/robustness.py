@@ -14,7 +14,11 @@ amplitude ratio, phase, -3 dB bandwidth, peaking; plotted to a PNG) and empirica
 margins: the valve-gain factor and the extra loop delay at which the loop first limit-cycles
 (or goes unstable) on a road reference.
 
-    .venv/bin/python benchmarks/robustness.py [--rigs 20] [--duration 15] [--json] [--png PATH] [--quick]
+Held-out rigs 0-19 were looked at when the tuner's slow-corner stress rigs were chosen
+(mc_rigs.corner_rigs); `--first-rig 20` runs the fresh ones.
+
+    .venv/bin/python benchmarks/robustness.py [--rigs 20] [--first-rig 0] [--duration 15] [--json] [--png PATH]
+        [--quick] [--no-response]
 """
 
 from __future__ import annotations
@@ -62,17 +66,21 @@ def _case(spec_name: str, rig: PlantParams, ref: Any) -> dict[str, Any]:
 
 
 def robustness(
-    controllers: tuple[str, ...], n_rigs: int, duration_s: float, roads: tuple[Any, ...]
+    controllers: tuple[str, ...],
+    n_rigs: int,
+    duration_s: float,
+    roads: tuple[Any, ...],
+    first_rig: int = 0,
 ) -> dict[str, Any]:
     mc_rigs.assert_disjoint()
-    rigs = mc_rigs.heldout_rigs(n_rigs)
+    rigs = mc_rigs.heldout_rigs(n_rigs, first_rig)
     refs = {r[0]: mc_rigs.road(r, duration_s) for r in roads}
     cases: dict[str, list[dict[str, Any]]] = {c: [] for c in controllers}
     for k, rig in enumerate(rigs):
         for road_name, ref in refs.items():
             for c in controllers:
                 row = _case(c, rig, ref)
-                row.update(rig=k, road=road_name)
+                row.update(rig=first_rig + k, road=road_name)
                 cases[c].append(row)
     summary = {}
     for c in controllers:
@@ -286,7 +294,11 @@ def plot_png(fr: dict[str, Any], path: Path) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rigs", type=int, default=20, help="held-out random rigs")
+    ap.add_argument(
+        "--first-rig", type=int, default=0, help="index of the first held-out rig (20: the fresh set)"
+    )
     ap.add_argument("--duration", type=float, default=15.0, help="seconds per road")
+    ap.add_argument("--no-response", action="store_true", help="skip the frequency response and margins")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--png", type=Path, default=DEFAULT_PNG)
     ap.add_argument("--quick", action="store_true", help="3 rigs, 3 roads, 8 s (a smoke test)")
@@ -298,11 +310,14 @@ def main() -> int:
     if args.quick:
         n_rigs, duration, roads = 3, 8.0, roads[2:3] + roads[6:8]
     t0 = time.perf_counter()
-    rob = robustness(controllers, n_rigs, duration, roads)
+    rob = robustness(controllers, n_rigs, duration, roads, args.first_rig)
     default_rig = mc_rigs.DIFFERENTIAL
-    fr = frequency_response(controllers, default_rig)
-    mar = margins(controllers, default_rig, mc_rigs.road(mc_rigs.HELDOUT_ROADS[2], 6.0))
-    plot_png(fr, args.png)
+    fr: dict[str, Any] = {}
+    mar: dict[str, Any] = {}
+    if not args.no_response:
+        fr = frequency_response(controllers, default_rig)
+        mar = margins(controllers, default_rig, mc_rigs.road(mc_rigs.HELDOUT_ROADS[2], 6.0))
+        plot_png(fr, args.png)
     wall = time.perf_counter() - t0
     if args.json:
         print(
@@ -311,7 +326,7 @@ def main() -> int:
             )
         )
         return 0
-    print(f"held-out: {n_rigs} random rigs x {len(rob['roads'])} roads ({', '.join(rob['roads'])}), "
+    print(f"held-out: {n_rigs} random rigs (from {args.first_rig}) x {len(rob['roads'])} roads ({', '.join(rob['roads'])}), "
           f"{duration:g} s each; baseline for 'wins' = {BASELINE}")  # fmt: skip
     hdr = (f"{'controller':<20} {'cases':>5} {'done':>5} {'med RMSE mm':>11} {'p95 RMSE mm':>11} {'max|e| mm':>9} "
            f"{'LC':>4} {'trips':>5} {'wins':>5}")  # fmt: skip
@@ -325,6 +340,9 @@ def main() -> int:
     print(f"{'controller':<20} " + " ".join(f"{r[:13]:>13}" for r in rob["roads"]))
     for c, by in rob["median_rmse_by_road_m"].items():
         print(f"{c:<20} " + " ".join(f"{v * 1e3:>13.3f}" for v in by.values()))
+    if args.no_response:
+        print(f"\nwall {wall:.0f} s")
+        return 0
     print("\nclosed-loop frequency response, default rig, front actuator: |x/x_ref| / phase [deg]")
     print(f"{'controller':<20} " + " ".join(f"{f:>11g}" for f in FR_FREQS_HZ) + "   -3dB Hz  peak")
     for c in controllers:

@@ -11,7 +11,8 @@ Protocol (identical for each controller, issue 10):
 - Stability requirement: before the training runs, a candidate runs 8 s on each stress rig (the
   nominal rig with valve gain x1.5 and one extra tick of delay, `mc_rigs.stress_rig`, with its
   wheel-pan mode at the default 60 Hz and at the ends of the documented range, 30 and 100 Hz:
-  STRESS_MODES_HZ); if one does not complete (limit cycle, trip, divergence) it scores STRESS_FAIL
+  STRESS_MODES_HZ; and the two slow corners of the documented ranges, `mc_rigs.corner_rigs`:
+  valve 50 Hz / zeta 0.5 / gain x1.25, 2.99 ticks, on soft and on stiff hydraulics); if one does not complete (limit cycle, trip, divergence) it scores STRESS_FAIL
   and the training runs are skipped. The margin is a constraint, not a cost: gains are chosen
   for it first, for RMSE second.
 - Per case cost: relative RMSE (mean of front and rear) + U_WEIGHT x max(0, u_rms / u_ff -
@@ -157,10 +158,12 @@ STRESS_MODES_HZ = (None, 30.0, 100.0)  # wheel-pan mode of the stress rigs (None
 
 def stress_cases() -> list[tuple[Any, PlantParams]]:
     """(reference, rig) of the stability requirement: valve gain x1.5 + one tick on the nominal rig, with
-    its structural mode at the default and at the ends of its documented range."""
+    its structural mode at the default and at the ends of its documented range; and the slow corner
+    of the documented ranges on soft and on stiff hydraulics (`mc_rigs.corner_rigs`)."""
     ref = mc_rigs.road(mc_rigs.TRAINING_ROADS[1], STRESS_S)
     rig = mc_rigs.stress_rig(mc_rigs.DIFFERENTIAL)
-    return [(ref, rig if f is None else replace(rig, structural_mode_hz=f)) for f in STRESS_MODES_HZ]
+    cases = [(ref, rig if f is None else replace(rig, structural_mode_hz=f)) for f in STRESS_MODES_HZ]
+    return cases + [(ref, corner) for corner in mc_rigs.corner_rigs().values()]
 
 
 def feedforward_u_rms(ref: Any, rig: PlantParams) -> np.ndarray:
