@@ -13,9 +13,10 @@ from typing import IO, Any
 import numpy as np
 
 from server.config import get_settings
-from server.errors import BadInput, check_decoded
+from server.errors import BadInput, TooLarge, check_decoded, decoded_too_large
 from server.recordings.parsed import ParsedChannel
 from server.recordings.readers.common import check_time, make_channel, unique_names
+from server.recordings.readers.mdf4_inflate import Inflation, check_stated_sizes, inflation_limit
 
 _MASTER_TYPES = (2, 3)  # cn_type: master / virtual master
 
@@ -32,23 +33,32 @@ def read_mdf(fh: IO[bytes]) -> tuple[list[ParsedChannel], dict[str, Any]]:
         # asammdf only takes real files and BytesIO (not e.g. SpooledTemporaryFile)
         fh.seek(0)
         fh = io.BytesIO(fh.read())
-    reason = None
-    with _quiet_failed_mdf_cleanup():
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                mdf = MDF(fh)
-        except Exception as exc:  # asammdf raises many types on corrupt input
-            reason = f"not a readable MDF file: {exc.__class__.__name__}: {exc}"
+    cap = get_settings().max_decoded_bytes
+    with inflation_limit(cap) as inflation:  # no inflation asammdf does yields more than the cap
+        reason = None
+        with _quiet_failed_mdf_cleanup():
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    mdf = MDF(fh)
+            except Exception as exc:  # asammdf raises many types on corrupt input
+                reason = f"not a readable MDF file: {exc.__class__.__name__}: {exc}"
+            if reason is not None:
+                gc.collect()
+        _refuse_if_exceeded(inflation, cap)
         if reason is not None:
-            gc.collect()
-    if reason is not None:
-        raise BadInput(reason)
-    try:
-        _check_decoded_size(mdf)
-        return _channels(mdf)
-    finally:
-        mdf.close()
+            raise BadInput(reason)
+        try:
+            _check_decoded_size(mdf)
+            check_stated_sizes(mdf, fh)  # the sizes just checked are what the blocks inflate to
+            return _channels(mdf, inflation, cap)
+        finally:
+            mdf.close()
+
+
+def _refuse_if_exceeded(inflation: Inflation, cap: int) -> None:
+    if inflation.exceeded:  # asammdf may have caught the TooLarge: refuse with it here
+        raise TooLarge(decoded_too_large("a compressed block of the MDF file", cap + 1, cap))
 
 
 @contextlib.contextmanager
@@ -90,7 +100,7 @@ def _check_decoded_size(mdf: Any) -> None:
     check_decoded(values, f"the MDF file ({values // 2:,} samples declared over its channels)", cap)
 
 
-def _channels(mdf: Any) -> tuple[list[ParsedChannel], dict[str, Any]]:
+def _channels(mdf: Any, inflation: Inflation, cap: int) -> tuple[list[ParsedChannel], dict[str, Any]]:
     found: list[tuple[str, str, np.ndarray, np.ndarray, int]] = []
     skipped: list[dict[str, Any]] = []
     for gi, group in enumerate(mdf.groups):
@@ -102,6 +112,7 @@ def _channels(mdf: Any) -> tuple[list[ParsedChannel], dict[str, Any]]:
                     warnings.simplefilter("ignore")
                     sig = mdf.get(group=gi, index=ci)
             except Exception as exc:
+                _refuse_if_exceeded(inflation, cap)
                 skipped.append(
                     {"name": ch.name, "group": gi, "reason": f"unreadable: {exc.__class__.__name__}"}
                 )
@@ -128,6 +139,7 @@ def _channels(mdf: Any) -> tuple[list[ParsedChannel], dict[str, Any]]:
                     gi,
                 )
             )
+    _refuse_if_exceeded(inflation, cap)
     if not found:
         raise BadInput("MDF file has no numeric channels with at least two samples")
     names = unique_names([f[0] for f in found])

@@ -17,6 +17,7 @@ import struct
 import subprocess
 import sys
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,33 @@ def _mdf(path: Path, n: int) -> Path:
     return path
 
 
+def _mdf_lying_dz(path: Path, inflated_mib: int) -> Path:
+    """A small valid MDF4 (1000 samples in one DZ block), its data link pointing at an appended DZ
+    block that states the original block's length but deflates `inflated_mib` MiB of zeros."""
+    from asammdf import MDF, Signal
+
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(np.sin(np.arange(1000) / 10.0), np.arange(1000) / 1000.0, name="az", unit="m/s^2")])
+    mdf.save(path, compression=1, overwrite=True)  # one deflated DZ block
+    with MDF(path) as opened:
+        (info,) = opened.groups[0].data_blocks
+        payload_at, stated = info.address, info.original_size
+    raw = bytearray(path.read_bytes())
+    start = payload_at - 48  # the DZ block's header: id, reserved, length, link count, 24 bytes of fields
+    assert raw[start : start + 4] == b"##DZ"
+    deflate = zlib.compressobj(9)
+    zeros = bytes(2**20)
+    payload = b"".join(deflate.compress(zeros) for _ in range(inflated_mib)) + deflate.flush()
+    raw += bytes(-len(raw) % 8)
+    new_at = len(raw)
+    raw += b"##DZ" + bytes(4) + struct.pack("<QQ", 48 + len(payload), 0)
+    raw += b"DT" + bytes(2) + struct.pack("<IQQ", 0, stated, len(payload)) + payload
+    link = struct.pack("<Q", start)
+    assert raw.count(link) == 1  # the data group's link to its data block
+    path.write_bytes(bytes(raw.replace(link, struct.pack("<Q", new_at))))
+    return path
+
+
 def _npz_bomb(path: Path, n: int) -> Path:
     """A run-result npz whose t_s member inflates from a few KB to n float64 zeros."""
     member = io.BytesIO()
@@ -133,6 +161,17 @@ def test_refused_before_decoding_and_memory_stays_bounded(tmp_path: Path) -> Non
         assert got["status"] == 413, (name, got)
         assert "ROADLAB_MAX_DECODED_BYTES" in str(got["detail"]), (name, got)
         assert int(got["growth"]) < GROWTH_LIMIT, (name, got["growth"] / 2**20)  # type: ignore[operator]
+
+
+def test_a_dz_block_inflating_past_what_it_states_is_refused_with_bounded_memory(tmp_path: Path) -> None:
+    """It states 16 kB (the declared-size check passes) and inflates to 128 MiB: refused while
+    inflating, never held whole (asammdf alone took 340 MB for 256 MiB)."""
+    path = _mdf_lying_dz(tmp_path / "lying.mf4", 128)
+    assert path.stat().st_size < 200_000
+    got = _read_in_child("recording", path)
+    assert got["status"] == 422, got
+    assert "inflates to more than the 16,000 bytes it states" in str(got["detail"]), got
+    assert int(got["growth"]) < GROWTH_LIMIT, got["growth"] / 2**20  # type: ignore[operator]
 
 
 def test_files_within_the_cap_are_read_with_bounded_memory(tmp_path: Path) -> None:
