@@ -412,7 +412,7 @@ def test_a_failed_side_task_stops_the_worker_after_fading_out(sqlite_client) -> 
     assert client.get(f"/api/runs/{runs[1]['id']}").json()["state"] == "queued"  # never claimed
 
 
-def test_a_worker_the_server_forgot_registers_again_and_serves_on(client, database_url) -> None:
+def test_a_worker_the_server_forgot_registers_again_and_serves_on(client, migrated_database_url) -> None:
     """A server restarted on a fresh or restored database answers the old worker id's claims with 404."""
     rig, ref = _setup(client, "forgotten")
     worker = _worker(client, "forgotten", max_runs=1, idle_poll_min_s=0.02, idle_poll_max_s=0.05)
@@ -436,7 +436,7 @@ def test_a_worker_the_server_forgot_registers_again_and_serves_on(client, databa
     while worker.worker_id is None and time.monotonic() < deadline:
         time.sleep(0.01)
     first = worker.worker_id
-    engine = sa.create_engine(database_url)
+    engine = sa.create_engine(migrated_database_url)
     with engine.begin() as conn:
         conn.execute(sa.text("DELETE FROM workers WHERE id = :id"), {"id": first})
     engine.dispose()
