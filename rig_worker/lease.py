@@ -64,6 +64,9 @@ class Heartbeat(threading.Thread):
         self.finished = threading.Event()
         self.abort_requested = threading.Event()
         self.lease_lost = threading.Event()
+        # set by the main loop while it uploads the result: the server ends the lease when it accepts
+        # it, so a heartbeat refused meanwhile is expected, and the upload's own answer decides
+        self.uploading = threading.Event()
         self.lease_lost_reason = ""
         self.error: BaseException | None = None
 
@@ -98,4 +101,7 @@ class Heartbeat(threading.Thread):
     def _lost(self, reason: str) -> None:
         self.lease_lost_reason = reason
         self.lease_lost.set()
-        log.warning("run %s: %s; stopping (fade out), nothing will be uploaded", self.run_id, reason)
+        if self.uploading.is_set():
+            log.info("run %s: heartbeat refused while the result is uploaded (%s)", self.run_id, reason)
+        else:
+            log.warning("run %s: %s; stopping (fade out), nothing will be uploaded", self.run_id, reason)

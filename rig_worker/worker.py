@@ -471,6 +471,7 @@ class Worker:
                 "live_metrics": json_safe(end.metrics),
             }
             log.info("run %s %s%s", run_id, end.status, f": {end.reason}" if end.reason else "")
+            ctx.heartbeat.uploading.set()
             try:
                 self.client.upload_result(
                     run_id, meta, end.recording.to_npz_bytes(), deadline=ctx.lease.deadline
