@@ -86,6 +86,7 @@ def call_in_child(fn: Callable[..., T], *args: Any, what: str = "the computation
             proc.kill()
         proc.join(timeout=10)
         receiver.close()
+    assert outcome is not None  # the loop ends with one or raises
     if outcome[0] == "ok":
         return outcome[1]  # type: ignore[no-any-return]
     if outcome[0] == "error":

@@ -23,7 +23,7 @@ def _die_with_the_server() -> None:
         alive_fd = getattr(forkserver._forkserver, "_forkserver_alive_fd", None)  # noqa: SLF001
         if alive_fd is not None:
             os.close(alive_fd)
-            forkserver._forkserver._forkserver_alive_fd = None  # noqa: SLF001
+            forkserver._forkserver._forkserver_alive_fd = None  # type: ignore[attr-defined]  # noqa: SLF001
     except (OSError, AttributeError):
         pass
     parent = os.getppid()
