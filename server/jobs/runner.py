@@ -172,7 +172,7 @@ class JobRunner:
         self.url = url
         self._ctx = multiprocessing.get_context("forkserver")
         self._ctx.set_forkserver_preload(
-            ["server.jobs.tasks", "server.fits.service", "server.references.service"]
+            ["server.jobs.tasks", "server.fits.service", "server.references.service", "server.jobs.preload"]
         )
         self._wake = threading.Event()
         self._stop = threading.Event()
