@@ -124,29 +124,31 @@ import {busy, errorBox} from "./js/ui.js";
     const d = rep.damage, k = d.plan_k;
     const rows = [];
     for (const b of d.blocks) for (const [name, c] of Object.entries(b.channels)) rows.push({b, name, c});
-    const last = b => [...rep.runs].reverse().find(r => r.state === "completed" && r.block_position === b.position);
     const figs = [];
     for (const b of d.blocks) {
-      const run = last(b);
       const ref = await get(`/references/${b.reference_id}/damage`);
       figs.push(el("figure", {}, matrixPlot(ref.actuators.front.displacement_m.range_mean_matrix, "m", "asked"),
         el("figcaption", {}, `block ${b.position + 1}: reference #${b.reference_id} front, asked (one repetition)`)));
-      if (run) {
-        const rd = await get(`/runs/${run.run_id}/damage`);
-        if (rd.actuators.front) figs.push(el("figure", {}, matrixPlot(rd.actuators.front.measured_x_m.range_mean_matrix, "m", "done"),
-          el("figcaption", {}, `block ${b.position + 1}: run #${run.run_id} front, measured (latest)`)));
-      }
+      const acc = b.channels.front?.accumulated_range_mean_matrix;
+      if (acc) figs.push(el("figure", {}, matrixPlot(acc, "m", "done"),
+        el("figcaption", {}, `block ${b.position + 1}: front, measured, ${b.completed_runs_counted} runs accumulated`)));
     }
+    for (const [name, t] of Object.entries(d.channels)) {
+      if (t.accumulated_range_mean_matrix) figs.push(el("figure", {class: "campaign-matrix"}, matrixPlot(t.accumulated_range_mean_matrix, t.unit, name),
+        el("figcaption", {}, `campaign: ${name}, all completed runs accumulated`)));
+    }
+    const flag = d.behind_plan ? el("span", {class: "badge warn"}, "behind plan")
+      : d.over_testing ? el("span", {class: "badge warn"}, "over-testing") : el("span", {class: "badge ok"}, "on plan");
     return el("div", {class: "campaign-damage"},
-      el("h4", {}, "Fatigue damage ", d.behind_plan ? el("span", {class: "badge warn"}, "behind plan") : el("span", {class: "badge ok"}, "on plan")),
-      el("p", {class: "muted"}, `target: ${d.target_meaning}; behind plan below ${pct(d.behind_threshold)} of the plan at k = ${k}`),
+      el("h4", {}, "Fatigue damage ", flag),
+      el("p", {class: "muted"}, `target: ${d.target_meaning}; behind plan below ${pct(d.behind_threshold)}, over-testing above ${pct(d.over_threshold)} of the plan at k = ${k}`),
       table(rows, [["block", r => String(r.b.position + 1)], ["channel", r => r.name], ["unit", r => r.c.unit],
         ["runs", r => String(r.c.runs ?? r.b.completed_runs_counted)],
         ...d.k.map(kk => [`done Σ n S^${kk}`, r => r.c.accumulated[kk]]),
         [`target k=${k}`, r => r.c.target?.[k] ?? "–"],
         [`done / plan k=${k}`, r => (r.c.ratio_to_plan ? pct(r.c.ratio_to_plan[k]) : "–")],
         [`of target k=${k}`, r => (r.c.fraction_of_target ? pct(r.c.fraction_of_target[k]) : "–")],
-        ["", r => (r.c.behind_plan ? el("span", {class: "badge warn"}, "behind") : "")]]),
+        ["", r => (r.c.behind_plan ? el("span", {class: "badge warn"}, "behind") : r.c.over_testing ? el("span", {class: "badge warn"}, "over-testing") : "")]]),
       d.blocks.filter(b => b.problem).map(b => el("p", {class: "warning"}, `block ${b.position + 1}: ${b.problem}`)),
       el("div", {class: "fatigue-matrices"}, figs),
       targetForm(id, d.target));
@@ -157,13 +159,14 @@ import {busy, errorBox} from "./js/ui.js";
       el("label", {}, "Target: equivalent to [km] ", el("input", {name: "distance_km", type: "number", step: "any", min: "0", value: target?.distance_km ?? "", required: ""})),
       el("label", {}, "k ", el("input", {name: "k", type: "number", step: "any", value: target?.k ?? 5})),
       el("label", {}, "behind below ", el("input", {name: "behind_threshold", type: "number", step: "any", min: "0", max: "1", value: target?.behind_threshold ?? 0.9})),
+      el("label", {}, "over-testing above ", el("input", {name: "over_threshold", type: "number", step: "any", min: "1", value: target?.over_threshold ?? 1.5})),
       el("button", {type: "submit", class: "small"}, "Set damage target"));
     const box = errorBox();
     form.addEventListener("submit", ev => {
       ev.preventDefault();
       busy(form.querySelector("button"), box, async () => {
         const f = Object.fromEntries(new FormData(form));
-        await get(`/campaigns/${id}/damage-target`, {method: "PUT", json: {distance_km: +f.distance_km, k: +f.k, behind_threshold: +f.behind_threshold}});
+        await get(`/campaigns/${id}/damage-target`, {method: "PUT", json: {distance_km: +f.distance_km, k: +f.k, behind_threshold: +f.behind_threshold, over_threshold: +f.over_threshold}});
         for (const key of [...cards.keys()]) if (key.startsWith(`${id}/`)) cards.delete(key);
         window.dispatchEvent(new HashChangeEvent("hashchange"));
       }, "setting…");

@@ -13,7 +13,9 @@ the rig's capacity allows (`max_amplitude_factor`, from the reference's use of i
 
 Progress: damage accumulated per channel from completed repetitions (measured on the rig when
 available) against the plan's damage for the repetitions done; a ratio below `behind_threshold`
-(default 0.9) flags the campaign as behind its plan.
+(default 0.9) flags the campaign as behind its plan; a ratio above `over_threshold` (default 1.5)
+flags it as over-testing (the rig does much more damage than planned: the plan's rig time and
+repetitions overstate what the target needs, and the part is loaded harder than the road would).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import Any
 from roadlab_core.errors import InvalidInput
 
 DEFAULT_BEHIND_THRESHOLD = 0.9  # accumulated / planned damage below this is "behind plan" [1]
+DEFAULT_OVER_THRESHOLD = 1.5  # accumulated / planned damage above this is "over-testing" [1]
 DEFAULT_FACTORS: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.2)  # amplitude factors tabled [1]
 
 
@@ -151,6 +154,9 @@ class Progress:
     behind: bool
     behind_channels: list[str]
     threshold: float
+    over_testing: bool = False
+    over_channels: list[str] = field(default_factory=list)
+    over_threshold: float = DEFAULT_OVER_THRESHOLD
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -163,6 +169,9 @@ class Progress:
             "behind_plan": self.behind,
             "behind_channels": self.behind_channels,
             "behind_threshold": self.threshold,
+            "over_testing": self.over_testing,
+            "over_channels": self.over_channels,
+            "over_threshold": self.over_threshold,
         }
 
 
@@ -172,10 +181,13 @@ def progress(
     repetitions_planned: int,
     done: Sequence[Mapping[str, float]],
     threshold: float = DEFAULT_BEHIND_THRESHOLD,
+    over_threshold: float = DEFAULT_OVER_THRESHOLD,
 ) -> Progress:
     """Accumulate `done` (one damage mapping per completed repetition, as measured) against the plan."""
     if not (0 < threshold <= 1):
         raise InvalidInput(f"the behind-plan threshold must be in (0, 1], got {threshold!r}")
+    if not (isinstance(over_threshold, int | float) and math.isfinite(over_threshold) and over_threshold > 1):
+        raise InvalidInput(f"the over-testing threshold must be a number > 1, got {over_threshold!r}")
     acc = {c: 0.0 for c in plan_target}
     for rep in done:
         for c in acc:
@@ -185,6 +197,8 @@ def progress(
     ratio = {c: (acc[c] / planned[c] if planned[c] > 0 else 1.0) for c in plan_target}
     frac = {c: (acc[c] / t if t > 0 else 1.0) for c, t in plan_target.items()}
     behind = sorted(c for c, r in ratio.items() if n > 0 and r < threshold)
+    over = sorted(c for c, r in ratio.items() if n > 0 and planned[c] > 0 and r > over_threshold)
     return Progress(
-        n, int(repetitions_planned), acc, planned, ratio, frac, bool(behind), behind, float(threshold)
-    )
+        n, int(repetitions_planned), acc, planned, ratio, frac, bool(behind), behind, float(threshold),
+        bool(over), over, float(over_threshold),
+    )  # fmt: skip

@@ -55,3 +55,6 @@ class CampaignTarget(BaseModel):
     road_km: float | None = Field(default=None, gt=0)
     k: float = Field(default=5.0, ge=1, le=30)
     behind_threshold: float = Field(default=0.9, gt=0, le=1)
+    over_threshold: float = Field(
+        default=1.5, gt=1, le=1e6, description="damage ratio to plan above which the campaign is over-testing"
+    )

@@ -15,7 +15,13 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from roadlab_core.fatigue.planning import DEFAULT_BEHIND_THRESHOLD, plan_block, progress
+from roadlab_core.fatigue.matrix_sum import sum_range_mean
+from roadlab_core.fatigue.planning import (
+    DEFAULT_BEHIND_THRESHOLD,
+    DEFAULT_OVER_THRESHOLD,
+    plan_block,
+    progress,
+)
 from roadlab_core.fatigue.reference_damage import reference_damage as actuator_damage
 from roadlab_core.json_safe import json_safe
 from roadlab_core.signal.reference import ACTUATORS
@@ -345,7 +351,8 @@ def campaign_damage(session: Session, campaign_id: int) -> dict[str, Any]:
         for run in sorted((r for r in completed if r.block_id == blk.id), key=lambda r: r.id):
             d = _run(session, run.id, settings)[1]  # (in a child: nothing is stored)
             done.append({a: d["actuators"][a]["measured_x_m"]["pseudo_damage"][key] for a in ACTUATORS})
-        prog = progress(p["target"], p["block_damage"], blk.repetitions, done, target.behind_threshold)
+        prog = progress(p["target"], p["block_damage"], blk.repetitions, done, target.behind_threshold,
+                        target.over_threshold)  # fmt: skip
         for a in ACTUATORS:
             total_target[a] += p["target"][a]
             planned_block_sum[a] += p["block_damage"][a] * len(done)
@@ -362,6 +369,7 @@ def campaign_damage(session: Session, campaign_id: int) -> dict[str, Any]:
             }
         )
     behind = any(b["progress"]["behind_plan"] for b in out_blocks)
+    over = any(b["progress"]["over_testing"] for b in out_blocks)
     accumulated = {a: sum(d[a] for d in done_all) for a in ACTUATORS}
     return json_safe(
         {
@@ -374,6 +382,7 @@ def campaign_damage(session: Session, campaign_id: int) -> dict[str, Any]:
             },
             "planned_so_far": planned_block_sum,
             "behind_plan": behind,
+            "over_testing": over,
         }
     )
 
@@ -456,7 +465,7 @@ def _block_report(
     blk: Any,
     done_runs: list[Any],
     target: CampaignTarget | None,
-    threshold: float,
+    thresholds: tuple[float, float],
     plan_k: str,
     pending: Pending,
 ) -> dict[str, Any]:
@@ -488,7 +497,7 @@ def _block_report(
     for a in ACTUATORS:
         done = [_by_k(d["actuators"][a]["measured_x_m"], ks) for d in runs_d]
         prog = {k: progress({a: block_target[a][k]}, {a: per_rep[a][k]}, blk.repetitions,
-                            [{a: rep[k]} for rep in done], threshold) for k in ks}  # fmt: skip
+                            [{a: rep[k]} for rep in done], *thresholds) for k in ks}  # fmt: skip
         channels[a] = {
             "quantity": "measured piston displacement [m] (commanded: the reference)",
             "unit": "m",
@@ -499,6 +508,8 @@ def _block_report(
             "ratio_to_plan": {k: (prog[k].ratio[a] if done else None) for k in ks},
             "fraction_of_target": {k: prog[k].fraction_of_target[a] for k in ks},
             "behind_plan": bool(prog[plan_k].behind) if plan_k in prog else False,
+            "over_testing": bool(prog[plan_k].over_testing) if plan_k in prog else False,
+            "accumulated_range_mean_matrix": _matrix_sum(d["actuators"][a]["measured_x_m"] for d in runs_d),
         }
     names = sorted({n for d in runs_d for n in d.get("response", {})})
     for name in names:
@@ -508,8 +519,10 @@ def _block_report(
             "unit": have[0]["unit"],
             "runs": len(have),
             "accumulated": {k: float(sum(h["pseudo_damage"][k] for h in have)) for k in ks},
+            "accumulated_range_mean_matrix": _matrix_sum(have),
         }
     behind = sorted(a for a in ACTUATORS if channels[a]["behind_plan"])
+    over = sorted(a for a in ACTUATORS if channels[a]["over_testing"])
     return {
         "block_id": blk.id,
         "position": blk.position,
@@ -520,8 +533,17 @@ def _block_report(
         "channels": channels,
         "behind_plan": bool(behind),
         "behind_channels": behind,
+        "over_testing": bool(over),
+        "over_channels": over,
         "problem": problem,
     }
+
+
+def _matrix_sum(channels: Any) -> dict[str, Any] | None:
+    """The runs' range-mean matrices (stored per run) summed on one grid (roadlab_core.fatigue.matrix_sum)."""
+    m = sum_range_mean([c["range_mean_matrix"] for c in channels if c.get("range_mean_matrix")],
+                       DEFAULT_SETTINGS.matrix_bins)  # fmt: skip
+    return None if m is None else m.to_dict()
 
 
 def campaign_report_damage(session: Session, campaign_id: int) -> tuple[dict[str, Any], Pending]:
@@ -533,6 +555,7 @@ def campaign_report_damage(session: Session, campaign_id: int) -> tuple[dict[str
     row = _stored(session, "campaign_target", campaign_id, campaign.created_at.isoformat())
     target = CampaignTarget(**{k: v for k, v in row.items() if k != "stored"}) if row else None
     threshold = target.behind_threshold if target else DEFAULT_BEHIND_THRESHOLD
+    over_threshold = target.over_threshold if target else DEFAULT_OVER_THRESHOLD
     plan_k = f"{target.k:g}" if target else "5"
     ks = [f"{k:g}" for k in DEFAULT_SETTINGS.k]
     blocks = sorted(campaigns.to_read(session, campaign).blocks, key=lambda b: b.position)
@@ -544,7 +567,7 @@ def campaign_report_damage(session: Session, campaign_id: int) -> tuple[dict[str
             b,
             sorted((r for r in completed if r.block_id == b.id), key=lambda r: r.id),
             target,
-            threshold,
+            (threshold, over_threshold),
             plan_k,
             pending,
         )  # fmt: skip
@@ -554,11 +577,16 @@ def campaign_report_damage(session: Session, campaign_id: int) -> tuple[dict[str
     for b in out:
         for name, ch in b["channels"].items():
             t = totals.setdefault(name, {"unit": ch["unit"], "accumulated": dict.fromkeys(ks, 0.0)})
+            if ch.get("accumulated_range_mean_matrix"):
+                t.setdefault("_matrices", []).append(ch["accumulated_range_mean_matrix"])
             for k in ks:
                 t["accumulated"][k] += ch["accumulated"][k]
                 if "target" in ch:
                     t.setdefault("target", dict.fromkeys(ks, 0.0))[k] += ch["target"][k]
     for t in totals.values():
+        t["accumulated_range_mean_matrix"] = _matrix_sum(
+            [{"range_mean_matrix": m} for m in t.pop("_matrices", [])]
+        )
         if "target" in t:
             t["fraction_of_target"] = {
                 k: (t["accumulated"][k] / v if v > 0 else None) for k, v in t["target"].items()
@@ -578,6 +606,10 @@ def campaign_report_damage(session: Session, campaign_id: int) -> tuple[dict[str
         "blocks": out,
         "channels": totals,
         "behind_plan": any(b["behind_plan"] for b in out),
+        "over_threshold": over_threshold,
+        "over_testing": any(b["over_testing"] for b in out),
+        "matrix_note": "accumulated_range_mean_matrix: the completed runs' measured range-mean matrices summed, "
+        "each cell re-binned by its centre onto one grid (docs/fatigue.md)",
         "unit": "pseudo-damage sum n S^k, S = cycle range in the channel's SI unit, C = 1",
     }
     return json_safe(section), pending

@@ -39,6 +39,19 @@ def test_progress_flags_a_campaign_behind_plan() -> None:
     assert progress(target, block, 100, []).behind is False
 
 
+def test_progress_flags_over_testing_above_its_threshold() -> None:
+    target, block = {"front": 200.0, "rear": 80.0}, {"front": 2.0, "rear": 1.0}
+    hard = progress(target, block, 100, [{"front": 2.0, "rear": 1.6}] * 10)  # rear 1.6x the plan
+    assert hard.over_testing and hard.over_channels == ["rear"] and not hard.behind
+    assert hard.to_dict()["over_threshold"] == 1.5
+    assert not progress(
+        target, block, 100, [{"front": 2.0, "rear": 1.6}] * 10, over_threshold=2.0
+    ).over_testing
+    assert not progress(target, block, 100, []).over_testing
+    with pytest.raises(InvalidInput, match="over-testing threshold"):
+        progress(target, block, 100, [], over_threshold=1.0)
+
+
 def test_unreachable_and_bad_targets_are_refused() -> None:
     with pytest.raises(InvalidInput, match="no damage to rear"):
         plan_block({"rear": 1.0}, {"rear": 0.0}, 10.0, k=5.0)

@@ -192,6 +192,16 @@ def test_campaign_report_accumulates_damage_per_block_against_the_plan(client) -
     assert behind, ratios
     assert block["behind_channels"] == behind and d["behind_plan"] is True
     assert all(block["channels"][a]["behind_plan"] is (a in behind) for a in ratios)
+    # over-testing: the other actuator's ratio well above the plan (default threshold 1.5)
+    over = sorted(a for a, r in ratios.items() if r > 1.5)
+    assert block["over_channels"] == over and d["over_testing"] is bool(over) and d["over_threshold"] == 1.5
+    # the accumulated rainflow matrix: every measured cycle of both runs, on one grid
+    acc = d["channels"]["front"]["accumulated_range_mean_matrix"]
+    run_cycles = sum(
+        np.sum(client.get(f"/api/runs/{r['id']}/damage").json()["actuators"]["front"]["measured_x_m"]
+               ["range_mean_matrix"]["counts"]) for r in runs
+    )  # fmt: skip
+    assert np.sum(acc["counts"]) == pytest.approx(run_cycles, rel=1e-12) and len(acc["counts"]) == 16
     assert d["channels"]["front"]["accumulated"]["5"] == pytest.approx(front["accumulated"]["5"])
     # a km target: the plan's target per block (as POST /campaigns/plan computes it); a threshold below
     # the ratio: not behind
@@ -203,6 +213,8 @@ def test_campaign_report_accumulates_damage_per_block_against_the_plan(client) -
     front = d["blocks"][0]["channels"]["front"]
     assert front["target"]["5"] == pytest.approx(plan["target"]["front"], rel=1e-6)
     assert d["behind_plan"] is False and d["target"]["distance_km"] == 10.0
+    bad = client.put(f"/api/campaigns/{cid}/damage-target", json={"distance_km": 10.0, "over_threshold": 0.5})
+    assert bad.status_code == 422 and "over_threshold" in bad.text
     assert d["channels"]["front"]["fraction_of_target"]["5"] == pytest.approx(
         front["accumulated"]["5"] / plan["target"]["front"], rel=1e-6
     )
