@@ -1,5 +1,5 @@
-// Fatigue damage sections, added below the recording, reference and run pages, and the campaign planner
-// on the campaigns page. The pages need not know about it: it watches #view and appends its section
+// Fatigue damage sections, added below the recording, reference and run pages, and each campaign
+// card's damage on the campaigns page (the planner is in the campaign builder, js/pages/campaigns.js). The pages need not know about it: it watches #view and appends its section
 // after a page has rendered (and again after a refresh). HTTP goes through js/api.js like every page
 // (session headers, errors in words), errors are shown with ui.js's error box beside their cause.
 "use strict";
@@ -92,7 +92,9 @@ import {busy, errorBox} from "./js/ui.js";
     const keptRows = slopes(kept.damage_kept).map(k => ({k, v: kept.damage_kept[k]}));
     return [damageTable(rows, r => r.unit), settingsLine(rows[0].d.settings, d.stored),
       el("h4", {}, "Damage kept of the road"),
-      el("p", {}, `scale ${num(kept.scale)} of the requested ${num(kept.requested_scale)}: every range × ${num(kept.scale / kept.requested_scale)}`),
+      el("p", {}, kept.damage_kept_per_actuator
+        ? `counted against the road at the requested scale ${num(kept.requested_scale)} (${kept.mode === "keep_damage" ? "keep damage" : "scaled"}${kept.edited ? ", edited" : ""}): the worse actuator per k; per actuator under Durability above`
+        : `scale ${num(kept.scale)} of the requested ${num(kept.requested_scale)}: every range × ${num(kept.scale / kept.requested_scale)}`),
       table(keptRows, [["k", r => r.k], ["damage kept", r => pct(r.v)]]),
       el("div", {class: "fatigue-matrices"}, Object.entries(d.actuators).map(([act, q]) => el("figure", {},
         matrixPlot(q.displacement_m.range_mean_matrix, "m", act), el("figcaption", {}, `${act} displacement: range-mean matrix`))))];
@@ -129,13 +131,17 @@ import {busy, errorBox} from "./js/ui.js";
       const ref = await get(`/references/${b.reference_id}/damage`);
       figs.push(el("figure", {}, matrixPlot(ref.actuators.front.displacement_m.range_mean_matrix, "m", "asked"),
         el("figcaption", {}, `block ${b.position + 1}: reference #${b.reference_id} front, asked (one repetition)`)));
-      const acc = b.channels.front?.accumulated_range_mean_matrix;
-      if (acc) figs.push(el("figure", {}, matrixPlot(acc, "m", "done"),
-        el("figcaption", {}, `block ${b.position + 1}: front, measured, ${b.completed_runs_counted} runs accumulated`)));
+      for (const act of ["front", "rear"]) {
+        const acc = b.channels[act]?.accumulated_range_mean_matrix;
+        if (acc) figs.push(el("figure", {}, matrixPlot(acc, "m", "done"),
+          el("figcaption", {}, `block ${b.position + 1}: ${act}, measured, ${b.completed_runs_counted} runs accumulated`)));
+      }
     }
-    for (const [name, t] of Object.entries(d.channels)) {
-      if (t.accumulated_range_mean_matrix) figs.push(el("figure", {class: "campaign-matrix"}, matrixPlot(t.accumulated_range_mean_matrix, t.unit, name),
-        el("figcaption", {}, `campaign: ${name}, all completed runs accumulated`)));
+    // the campaign's accumulated matrices (actuators; the response channels' are in the JSON report)
+    if (d.blocks.length > 1) for (const act of ["front", "rear"]) {
+      const t = d.channels[act];
+      if (t?.accumulated_range_mean_matrix) figs.push(el("figure", {class: "campaign-matrix"}, matrixPlot(t.accumulated_range_mean_matrix, t.unit, act),
+        el("figcaption", {}, `campaign: ${act}, all completed runs accumulated`)));
     }
     const flag = d.behind_plan ? el("span", {class: "badge warn"}, "behind plan")
       : d.over_testing ? el("span", {class: "badge warn"}, "over-testing") : el("span", {class: "badge ok"}, "on plan");
@@ -191,46 +197,14 @@ import {busy, errorBox} from "./js/ui.js";
     }
   }
 
-  function plannerSection() {
-    const out = el("div");
-    const form = el("form", {class: "inline"},
-      el("label", {}, "Reference id ", el("input", {name: "reference_id", type: "number", min: "1", required: ""})),
-      el("label", {}, "Equivalent to [km] ", el("input", {name: "distance_km", type: "number", step: "any", value: "100"})),
-      el("label", {}, "Road in the reference [km] ", el("input", {name: "road_km", type: "number", step: "any", placeholder: "speed × duration"})),
-      el("label", {}, "k ", el("input", {name: "k", type: "number", step: "any", value: "5"})),
-      el("button", {type: "submit"}, "Plan"));
-    const box = errorBox();
-    form.addEventListener("submit", ev => {
-      ev.preventDefault();
-      busy(form.querySelector("button[type=submit]"), box, async () => {
-        const f = Object.fromEntries(new FormData(form));
-        if (!f.reference_id) throw new Error("give the id of a reference (see the References page)");
-        const body = {reference_id: +f.reference_id, distance_km: +f.distance_km, k: +f.k};
-        if (f.road_km) body.road_km = +f.road_km;
-        out.replaceChildren();
-        const p = await get("/campaigns/plan", {method: "POST", json: body});
-        out.replaceChildren(
-          el("p", {}, `${p.repetitions} repetitions of ${num(p.block_duration_s)} s = ${num(p.rig_time_h)} h of rig time; ` +
-            `governing actuator: ${p.governing_channel}; the road in one block: ${num(p.road_distance_km)} km`),
-          table(Object.keys(p.target).map(c => ({c, t: p.target[c], b: p.block_damage[c], o: p.over_test[c]})),
-            [["actuator", r => r.c], [`target Σ n S^${p.k}`, r => r.t], ["one block", r => r.b], ["over-test", r => r.o]]),
-          el("h4", {}, `Amplitude factor λ vs rig time (time × λ^-${p.k})`),
-          table(p.amplitude_tradeoff, [["λ", r => r.amplitude_factor], ["repetitions", r => r.repetitions],
-            ["rig time [h]", r => r.rig_time_s / 3600], ["time factor", r => r.time_factor]]));
-      }, "planning…");
-    });
-    return [el("p", {class: "muted"}, "Plan a reference to \"equivalent to D km of this road\" (pseudo-damage of the actuator displacement)."), form, box, out];
-  }
-
   async function build(hash) {
     const [page, arg] = hash.slice(1).split("/");
     let parts;
     if (page === "recording" && arg) parts = await recordingSection(arg);
     else if (page === "reference" && arg) parts = await referenceSection(arg);
     else if (page === "run" && arg) parts = await runSection(arg);
-    else if (page === "campaigns") parts = plannerSection();
     else return null;
-    return el("section", {id: "fatigue-section"}, el("h3", {}, page === "campaigns" ? "Plan to a damage target" : "Fatigue damage"), parts);
+    return el("section", {id: "fatigue-section"}, el("h3", {}, "Fatigue damage"), parts);
   }
 
   let pending = null;

@@ -97,6 +97,7 @@ class KeptReference:
     global_scale: float  # what scaling the whole reference would have used [1]
     requested_scale: float
     max_deviation_m: dict[str, float]
+    road_x_m: NDArray[np.float64] | None = None  # (N, 2) [m] the road as the rig should play it, about mid
 
     def report(self) -> dict[str, Any]:
         slopes = self.capacity.slopes
@@ -175,6 +176,7 @@ def shape_keeping_damage(
         global_scale=float(scaled.scale),
         requested_scale=wanted_scale,
         max_deviation_m=deviation,
+        road_x_m=q_road,
     )
     if min_damage_kept is not None:
         _check_kept(result, min_damage_kept)

@@ -19,6 +19,7 @@ from roadlab_core.json_safe import json_safe
 from roadlab_core.loop_rate import LOOP_RATE_HZ
 from roadlab_core.signal.reference import ACTUATORS, ShapedReference
 from roadlab_core.wire.run_recording import RunRecording
+from server.errors import BadInput
 from server.fatigue.schemas import DamageSettings
 
 DAMAGE_RATE_HZ = LOOP_RATE_HZ  # references are counted as the rig plays them [Hz]
@@ -66,6 +67,29 @@ def requested_scale(options: dict[str, Any], parameters: dict[str, Any], usage: 
     return float(options.get("scale", 1.0))
 
 
+def damage_kept_of_road(options: dict[str, Any], parameters: dict[str, Any], usage: dict[str, Any],
+                        actuator: str, k: float) -> float:  # fmt: skip
+    """The fraction of its road's pseudo-damage (requested scale, unedited) a stored reference keeps at
+    slope k: (scale / requested)^k for a reference scaled as a whole (exact), the counted fraction for
+    a keep-damage or edited one (known at the slopes it was shaped with; BadInput at another k)."""
+    shaping = options.get("damage_shaping") or {}
+    if shaping.get("counted"):
+        per = (shaping.get("damage_kept") or {}).get(actuator, {})
+        key = f"{k:g}"
+        if key not in per:
+            raise BadInput(
+                f"this reference was shaped to keep damage (or edited): its damage kept of the road is known "
+                f"at k = {', '.join(sorted(per, key=float))} only, not at k = {key}"
+            )
+        return float(per[key])
+    return (float(parameters.get("scale", 1.0)) / requested_scale(options, parameters, usage)) ** k
+
+
+def road_duration_s(options: dict[str, Any], duration_s: float) -> float:
+    """The road a reference stands for [s]: longer than the reference when it was edited."""
+    return float((options.get("damage_shaping") or {}).get("road_duration_s") or duration_s)
+
+
 def reference_result(
     shaped: ShapedReference,
     *,
@@ -94,8 +118,19 @@ def reference_result(
         "meaning": "pseudo-damage of this reference over the road's at the requested scale (ranges x scale, "
         "so (scale / requested)^k), per k",
     }
-    if kind == "upload" and options.get("mode") == "keep_damage":
-        kept = {**kept, **(options.get("keep_damage") or {})}
+    shaping = options.get("damage_shaping") or {}
+    if shaping.get("counted"):  # keep_damage or edited: counted against the road when it was shaped
+        kept = {
+            "mode": shaping.get("mode"),
+            "scale": shaping.get("final_scale"),
+            "requested_scale": shaping.get("requested_scale"),
+            "damage_kept": shaping.get("worst_damage_kept"),
+            "damage_kept_per_actuator": shaping.get("damage_kept"),
+            "edited": "editing" in shaping,
+            "road_duration_s": shaping.get("road_duration_s"),
+            "meaning": "pseudo-damage of this reference over the road's (requested scale, unedited), counted "
+            "when it was shaped, per k; damage_kept is the worse actuator's",
+        }
     return json_safe(
         {
             "rate_hz": DAMAGE_RATE_HZ,

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import replace
 from typing import Any
 
 from sqlalchemy import select
@@ -31,10 +30,11 @@ from server.errors import BadInput, DomainError, NotFound
 from server.fatigue.compute import (
     DAMAGE_RATE_HZ,
     DEFAULT_SETTINGS,
+    damage_kept_of_road,
     is_default,
     recording_result,
     reference_result,
-    requested_scale,
+    road_duration_s,
     run_result,
 )
 from server.fatigue.models import DamageResult
@@ -275,7 +275,14 @@ def _road_km(row: Any, road_km: float | None) -> float:
         raise BadInput(
             f"reference {row.id} has no road speed (two fits, no delay): give road_km, the km its window covers"
         )
-    return float(speed) * float(row.duration_s) / 1000.0
+    return float(speed) * road_duration_s(row.options or {}, float(row.duration_s)) / 1000.0
+
+
+def _kept(row: Any, actuator: str, k: float) -> float:
+    kept = damage_kept_of_road(row.options or {}, row.parameters or {}, row.usage or {}, actuator, k)
+    if not kept > 0:
+        raise BadInput(f"reference {row.id} keeps none of its road's damage at k = {k:g}: nothing to plan")
+    return kept
 
 
 def plan(session: Session, body: PlanRequest) -> dict[str, Any]:
@@ -283,18 +290,13 @@ def plan(session: Session, body: PlanRequest) -> dict[str, Any]:
     row = references.get_reference(session, body.reference_id)
     road_km = _road_km(row, body.road_km)
     shaped = references.shaped_reference(session, body.reference_id)
-    requested = requested_scale(row.options or {}, row.parameters or {}, row.usage or {})
     block = actuator_damage(shaped.sample(DAMAGE_RATE_HZ), shaped.envelope.mid_stroke_m, [body.k])
-    road = actuator_damage(
-        replace(shaped, scale=requested, usage=None).sample(DAMAGE_RATE_HZ),
-        shaped.envelope.mid_stroke_m,
-        [body.k],
-    )
     key = f"{body.k:g}"
     block_d = {a: block[a]["displacement_m"]["pseudo_damage"][key] for a in ACTUATORS}
-    target = {
-        a: road[a]["displacement_m"]["pseudo_damage"][key] * body.distance_km / road_km for a in ACTUATORS
-    }
+    # the road's damage: the block's over the fraction the reference keeps of it ((scale / requested)^k
+    # for a reference scaled as a whole, counted for a keep-damage or edited one)
+    kept = {a: _kept(row, a, body.k) for a in ACTUATORS}
+    target = {a: block_d[a] / kept[a] * body.distance_km / road_km for a in ACTUATORS}
     usage = row.usage or {}
     used = max(float(usage.get("velocity_pct", 0.0)), float(usage.get("acceleration_pct", 0.0)),
                float(usage.get("excursion_pct", 0.0)))  # fmt: skip
@@ -481,11 +483,10 @@ def _block_report(
     if problem is not None:
         block_target = {a: dict.fromkeys(ks, 0.0) for a in ACTUATORS}
     elif target is not None:
-        road_km = _road_km(references.get_reference(session, blk.reference_id), target.road_km)
-        kept = ref["kept_of_source"]
-        lam = float(kept["scale"]) / float(kept["requested_scale"])
+        row = references.get_reference(session, blk.reference_id)
+        road_km = _road_km(row, target.road_km)
         block_target = {
-            a: {k: per_rep[a][k] / lam ** float(k) * target.distance_km / road_km for k in ks}
+            a: {k: per_rep[a][k] / _kept(row, a, float(k)) * target.distance_km / road_km for k in ks}
             for a in ACTUATORS
         }
     else:  # the campaign as built: its repetitions of the reference as commanded

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from roadlab_core.fatigue.editing import DEFAULT_FADE_S as EDIT_FADE_S
+from roadlab_core.fatigue.editing import DEFAULT_WINDOW_S as EDIT_WINDOW_S
 from roadlab_core.signal.reference import DEFAULT_FADE_S
 from server.ids import BodyId, Text
 
@@ -41,6 +43,20 @@ class ShapingFields(BaseModel):
     fade_s: float = Field(DEFAULT_FADE_S, gt=0, description="fade-in and fade-out [s]")
     start_s: float | None = Field(None, description="window start in recording (source) time [s]")
     end_s: float | None = Field(None, description="window end in recording (source) time [s]")
+    # damage options (roadlab_core/fatigue/damage_options.py, docs/fatigue.md)
+    mode: Literal["scale", "keep_damage"] = Field(
+        "scale",
+        description="scale: scale the whole reference where allowed (keeps lambda^k of the damage); "
+        "keep_damage: attenuate only what exceeds the rig's velocity/acceleration capacity",
+    )
+    min_damage_kept: float | None = Field(
+        None, gt=0, le=1, description="refuse when an actuator keeps less of the road's damage at k = 5 [1]"
+    )
+    edit_keep: float | None = Field(
+        None, ge=0.5, le=1, description="fatigue editing: drop low-damage windows keeping this fraction [1]"
+    )
+    edit_window_s: float = Field(EDIT_WINDOW_S, gt=0, le=60, description="fatigue editing window [s]")
+    edit_fade_s: float = Field(EDIT_FADE_S, gt=0, le=30, description="cross-fade at each splice [s]")
 
 
 class ReferenceCreate(ShapingFields):

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from sqlalchemy.orm import Session
 
+from roadlab_core.fatigue.damage_options import DamageOptions, DamageShaped, shape_for_damage
 from roadlab_core.loop_rate import LOOP_RATE_HZ
 from roadlab_core.signal.envelope import RigEnvelope
 from roadlab_core.signal.reference import (
@@ -90,8 +91,36 @@ def _options(fields: ShapingFields) -> ShapingOptions:
     )
 
 
+def _damage_options(fields: ShapingFields) -> DamageOptions:
+    return DamageOptions(
+        mode=fields.mode,
+        min_damage_kept=fields.min_damage_kept,
+        edit_keep=fields.edit_keep,
+        edit_window_s=fields.edit_window_s,
+        edit_fade_s=fields.edit_fade_s,
+    )
+
+
 def _shaping_dict(fields: ShapingFields) -> dict[str, Any]:
     return {name: getattr(fields, name) for name in ShapingFields.model_fields}
+
+
+def _shape(
+    front: ActuatorSource, rear: ActuatorSource, env: RigEnvelope, fields: ShapingFields
+) -> tuple[ShapedReference, dict[str, Any], bytes | None]:
+    """(reference, options to store, samples npz or None). With a damage option (keep_damage, a floor,
+    editing) the options hold its report under `damage_shaping`; a reference made from samples
+    (keep_damage or edited) is stored with them and rebuilt from them."""
+    damage = _damage_options(fields)
+    options = _shaping_dict(fields)
+    if not (damage.counted or damage.min_damage_kept is not None):
+        return shape_reference(front, rear, env, _options(fields)), options, None
+    result: DamageShaped = shape_for_damage(front, rear, env, _options(fields), damage)
+    options["damage_shaping"] = result.report
+    npz = None
+    if result.t_s is not None and result.x_m is not None:
+        npz = _table_npz(DisplacementTable(result.t_s, result.x_m))
+    return result.reference, options, npz
 
 
 # ---- sources ------------------------------------------------------------------------------------------
@@ -223,7 +252,7 @@ def _shape_from_fits(session: Session, body: ReferenceCreate) -> tuple[RigRefere
         front_fit_id=front_fit.id, rear_fit_id=rear_fit.id if rear_fit else None, rear_delay_s=delay
     )
     front, rear = _fit_actuators(session, draft)
-    shaped = shape_reference(front, rear, env, _options(body))
+    shaped, options, npz = _shape(front, rear, env, body)
     name = body.name or _default_name(front_fit, rear_fit, delay)
     row = RigReference(
         name=name,
@@ -233,10 +262,13 @@ def _shape_from_fits(session: Session, body: ReferenceCreate) -> tuple[RigRefere
         rear_delay_s=delay,
         speed_m_s=speed,
         envelope=env.to_dict(),
-        options=_shaping_dict(body),
+        options=options,
         parameters=shaped.parameters(),
         usage=_usage_dict(shaped),
         duration_s=shaped.duration_s,
+        # made from samples (keep_damage, edited): rebuilt from them at the samples' default bandwidth
+        bandwidth_hz=DEFAULT_BANDWIDTH_HZ if npz is not None else None,
+        samples_npz=npz,
     )
     return row, shaped
 
@@ -275,7 +307,7 @@ def upload(
     if not (math.isfinite(bandwidth_hz) and bandwidth_hz > 0):
         raise BadInput(f"bandwidth_hz must be > 0, got {bandwidth_hz!r}")
     f, r = table.sources(bandwidth_hz)
-    shaped = shape_reference(ActuatorSource(f), ActuatorSource(r), env, _options(shaping))
+    shaped, options, npz = _shape(ActuatorSource(f), ActuatorSource(r), env, shaping)
     row = RigReference(
         name=name or (filename or "uploaded reference"),
         kind="upload",
@@ -284,13 +316,13 @@ def upload(
         rear_delay_s=0.0,
         speed_m_s=None,
         envelope=env.to_dict(),
-        options=_shaping_dict(shaping),
+        options=options,
         parameters=shaped.parameters(),
         usage=_usage_dict(shaped),
         duration_s=shaped.duration_s,
-        bandwidth_hz=float(bandwidth_hz),
+        bandwidth_hz=float(bandwidth_hz) if npz is None else DEFAULT_BANDWIDTH_HZ,
         source_filename=filename,
-        samples_npz=_table_npz(table),
+        samples_npz=_table_npz(table) if npz is None else npz,
     )
     row.damage = _damage(row, shaped)  # (a job's process: uploads are shaped in jobs only)
     return to_read(session, repository.add(session, row))
@@ -356,7 +388,9 @@ def shaped_reference(session: Session, reference_id: int) -> ShapedReference:
             return _cache[key]
     row = repository.get(session, reference_id, with_samples=True)
     assert row is not None
-    front, rear = _upload_actuators(row) if row.kind == "upload" else _fit_actuators(session, row)
+    # uploads, and references made from samples (keep_damage, edited), are rebuilt from their samples
+    samples = row.kind == "upload" or row.samples_npz is not None
+    front, rear = _upload_actuators(row) if samples else _fit_actuators(session, row)
     try:
         shaped = ShapedReference.rebuild(front, rear, RigEnvelope.from_dict(row.envelope), row.parameters)
     except (KeyError, TypeError, ValueError, IndexError) as exc:

@@ -72,6 +72,7 @@ export const api = {
   get: (path, opts) => request(path, opts),
   post: (path, json) => request(path, {method: "POST", json}),
   patch: (path, json) => request(path, {method: "PATCH", json}),
+  put: (path, json) => request(path, {method: "PUT", json}),
   del: path => request(path, {method: "DELETE"}),
 };
 

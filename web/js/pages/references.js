@@ -42,6 +42,13 @@ export async function showReferenceBuilder(view, fitId) {
     if ((data.get("name") || "").trim()) body.name = data.get("name").trim();
     const rig = data.get("rig_id"); if (rig) body.rig_id = +rig;
     const peak = numberOrNull(data.get("target_peak_mm")); if (peak != null) body.target_peak_m = peak / 1e3;
+    body.mode = data.get("shaping_mode") || "scale";
+    const floor = numberOrNull(data.get("min_damage_kept_pct")); if (floor != null) body.min_damage_kept = floor / 100;
+    if (data.get("edit")) {
+      body.edit_keep = (numberOrNull(data.get("edit_keep_pct")) ?? 95) / 100;
+      const w = numberOrNull(data.get("edit_window_s")); if (w != null) body.edit_window_s = w;
+      const fd = numberOrNull(data.get("edit_fade_s")); if (fd != null) body.edit_fade_s = fd;
+    }
     if (data.get("mode") === "two") {
       if (!data.get("rear_fit_id")) throw new Error("no rear fit: fit the rear channel first, or use the delay");
       body.rear_fit_id = +data.get("rear_fit_id");
@@ -64,6 +71,14 @@ export async function showReferenceBuilder(view, fitId) {
       el("label", {class: "check"}, input({type: "checkbox", name: "scale_to_velocity", value: 1}), " scale down to the velocity limit (valve flow)"),
       el("label", {class: "check"}, input({type: "checkbox", name: "scale_to_acceleration", value: 1}), " scale down to the acceleration limit"),
       field("Fade in/out", input({name: "fade_s", type: "number", step: "any", value: 0.5, min: 0}), "s")),
+    el("fieldset", {class: "damage-options"}, el("legend", {}, "Durability (damage kept of the road)"),
+      field("Fit to the rig by", select({name: "shaping_mode"}, [["scale", "scaling it all (keeps λ^k of the damage)"], ["keep_damage", "keeping damage (attenuate only the excess)"]]),
+        "keep damage: the content beyond the velocity/acceleration limits is attenuated, the rest kept at full amplitude"),
+      field("Damage floor", input({name: "min_damage_kept_pct", type: "number", step: "any", min: 0, max: 100, placeholder: "e.g. 50"}), "% of the road's pseudo-damage at k = 5; refuse below it"),
+      el("label", {class: "check"}, input({type: "checkbox", name: "edit", value: 1}), " fatigue editing: drop low-damage windows to shorten the test"),
+      field("keep", input({name: "edit_keep_pct", type: "number", step: "any", min: 50, max: 100, value: 95}), "% of every actuator's damage (k = 3, 5, 8)"),
+      field("window", input({name: "edit_window_s", type: "number", step: "any", min: 0, value: 1}), "s"),
+      field("splice fade", input({name: "edit_fade_s", type: "number", step: "any", min: 0, value: 0.1}), "s")),
     jobBox,
   ], "Build reference", async data => {
     let ref;
@@ -91,7 +106,7 @@ export async function showReferenceBuilder(view, fitId) {
     const u = p.usage || {};
     previewBox.replaceChildren(section(`Preview (not stored): ${num(p.duration_s, 4)} s, scale ${num(u.scale)}${u.scale_limited_by ? ` (limited by ${u.scale_limited_by.replace("_", " ")})` : ""}, rear delay ${num(p.rear_delay_s)} s`,
       ...(u.warnings || []).map(w => el("p", {class: "warning"}, w)),
-      usageTable(u), ...xvaPlots(p, u)));
+      usageTable(u), damageShaping(p.options?.damage_shaping), ...xvaPlots(p, u)));
   }, "building preview…"));
   f.querySelector(".form-actions").append(previewButton);
   view.replaceChildren(el("h2", {}, "Build a reference"), el("p", {}, link("fit/" + fit.id, "← fit #" + fit.id)),
@@ -103,8 +118,29 @@ export async function showReferenceBuilder(view, fitId) {
 function friendly(e) {
   e.message = e.message.replace("(scale_to_velocity)", "(tick “scale down to the velocity limit”)")
     .replace("(scale_to_acceleration)", "(tick “scale down to the acceleration limit”)")
-    .replace("(scale_to_fit)", "(tick “scale down to fit the stroke”)");
+    .replace("(scale_to_fit)", "(tick “scale down to fit the stroke”)")
+    .replace("(min_damage_kept)", "(the damage floor)").replace("(edit_keep)", "(the editing's “keep”)");
   return e;
+}
+
+// What the damage options did (options.damage_shaping): damage kept of the road per actuator and k,
+// against global scaling; the largest deviation (keep damage); the time saved (editing).
+function damageShaping(rep) {
+  if (!rep) return null;
+  const ks = Object.keys(rep.worst_damage_kept || {}).sort((a, b) => +a - +b);
+  const pc = v => (typeof v === "number" ? `${num(100 * v, 3)} %` : "–");
+  const rows = Object.entries(rep.damage_kept || {}).map(([act, d]) => ({act, d}));
+  if (rep.global_scaling) rows.push({act: `scaling it all (×${num(rep.global_scaling.scale, 3)})`, d: rep.global_scaling.damage_kept});
+  const ed = rep.editing;
+  return el("div", {class: "damage-shaping"},
+    el("h4", {}, `Damage kept of the road (${rep.mode === "keep_damage" ? "keep damage" : "scaled"}${ed ? ", edited" : ""})`),
+    table(rows, [["", r => r.act], ...ks.map(k => [`k = ${k}`, r => pc(r.d[k])]),
+      ["largest deviation", r => (rep.max_deviation_m?.[r.act] != null ? `${num(1e3 * rep.max_deviation_m[r.act], 3)} mm` : "")]]),
+    ed ? el("p", {}, `Fatigue editing: ${num(ed.source_duration_s, 4)} s → ${num(ed.edited_duration_s, 4)} s, ` +
+      `${num(ed.time_saved_s, 4)} s saved (${num(ed.time_saved_pct, 3)} %), ${ed.splices_s.length} splices; ` +
+      `re-shaped at scale ${num(ed.reshape_scale, 4)}`) : null,
+    el("p", {class: "muted"}, "pseudo-damage Σ n S^k of the actuator displacement, this reference over the road at the requested scale" +
+      (rep.counted ? " (counted)" : " (exact: (scale / requested)^k)")));
 }
 
 // x [mm], v, a of both actuators against the rig's limit lines (s: {t_s, x_m, v_m_s, a_m_s2}).
@@ -142,6 +178,7 @@ export async function showReference(view, id) {
     ...(u.warnings || []).map(w => el("p", {class: "warning"}, w)),
     el("p", {}, link("run-new/" + ref.id, "Run this reference on a rig →")),
     section("Against the rig's limits", usageTable(u)),
+    ref.options?.damage_shaping ? section("Durability", damageShaping(ref.options.damage_shaping)) : null,
     section("x, v, a against the limits (sampled at " + num(rate, 3) + " Hz)", ...plotsXVA));
   void when;
 }
