@@ -13,14 +13,15 @@ from server.auth import credentials
 from server.config import get_settings
 
 PASSWORD = "correct horse battery"
+# SQLite only: PostgreSQL has no database-wide write lock to hold
+pytestmark = pytest.mark.parametrize("migrated_database_url", ["sqlite"], indirect=True)
 
 
 @pytest.fixture
 def lock_seen_by_argon2(client, monkeypatch):
     """Calls of hash/verify, each with whether the database's write lock was held at that moment."""
     url = get_settings().resolved_database_url
-    if not url.startswith("sqlite"):
-        pytest.skip("SQLite's write lock")
+    assert url.startswith("sqlite"), url
     path = url.split("///", 1)[1]
     seen: list[tuple[str, bool]] = []
 
