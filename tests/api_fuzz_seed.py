@@ -3,7 +3,10 @@
 One `seed(client)` call uploads a small generated CSV recording, fits it, builds a reference from
 the fit, registers a simulated rig (POST /api/workers/register), queues runs on it, executes one to
 completion (claim, start, result upload) so its report exists, leaves one claimed with a live lease,
-and schedules a campaign. The ids are returned in a frozen `Seeds`.
+and schedules a campaign. The ids are returned in a frozen `Seeds`. `seed(client, index, data)` makes only
+the rig-side objects (rig, worker, runs, campaign) on the recording, fit and reference of an earlier
+`seed_data`: what an operation needs that consumes runs or campaigns but never touches the
+recordings, fits or references (an upload, a fit and a reference job less per such operation).
 """
 
 from __future__ import annotations
@@ -45,10 +48,33 @@ class Seeds:
             "campaign_id": (self.campaign_id,),
         }.get(parameter, ())
 
+    @property
+    def data(self) -> DataSeeds:
+        """The recording, fit and reference of these seeds."""
+        return DataSeeds(self.recording_id, self.channel_names, self.fit_id, self.reference_id)
 
-def seed(client: Any, index: int) -> Seeds:
-    """Create one of everything through the API; a distinct `index` per call keeps names and content unique."""
-    lab = Lab(client)
+
+@dataclass(frozen=True)
+class DataSeeds:
+    """A recording, a fit of it and a reference built from the fit."""
+
+    recording_id: int
+    channel_names: tuple[str, ...]
+    fit_id: int
+    reference_id: int
+
+    def exist(self, client: Any) -> bool:
+        """All three still there (a fuzzed DELETE or PATCH may have met them)."""
+        paths = (
+            f"/api/recordings/{self.recording_id}",
+            f"/api/fits/{self.fit_id}",
+            f"/api/references/{self.reference_id}",
+        )
+        return all(client.get(p).status_code == 200 for p in paths)
+
+
+def seed_data(client: Any, index: int) -> DataSeeds:
+    """Upload a recording, fit it and build a reference; a distinct `index` keeps the content unique."""
     recording_id = upload_recording(client, seed=index)
     channels = client.get(f"/api/recordings/{recording_id}/channels")
     assert channels.status_code == 200, channels.text
@@ -56,6 +82,16 @@ def seed(client: Any, index: int) -> Seeds:
     fit = create_fit(client, recording_id)
     r = client.post("/api/references", json={"front_fit_id": fit["id"], "delay_s": 0.1, "scale_to_fit": True})
     reference_id = int(created(client, r)["id"])
+    return DataSeeds(recording_id, names or ("az_front",), int(fit["id"]), reference_id)
+
+
+def seed(client: Any, index: int, data: DataSeeds | None = None) -> Seeds:
+    """Create one of everything through the API (the recording, fit and reference: `data` when given);
+    a distinct `index` per call keeps names and content unique."""
+    lab = Lab(client)
+    if data is None:
+        data = seed_data(client, index)
+    reference_id = data.reference_id
 
     rig_name = f"fuzz-sim-{index}"
     r = client.post(
@@ -86,9 +122,9 @@ def seed(client: Any, index: int) -> Seeds:
     )
     assert r.status_code == 201, r.text
     return Seeds(
-        recording_id=recording_id,
-        channel_names=names or ("az_front",),
-        fit_id=int(fit["id"]),
+        recording_id=data.recording_id,
+        channel_names=data.channel_names,
+        fit_id=data.fit_id,
         reference_id=reference_id,
         rig_id=rig_id,
         worker_id=worker_id,

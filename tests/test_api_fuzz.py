@@ -33,7 +33,7 @@ from schemathesis.generation import GenerationMode
 
 from roadlab_core.errors import RoadLabError
 from server.main import create_app
-from tests.api_fuzz_seed import Seeds, seed
+from tests.api_fuzz_seed import Seeds, seed, seed_data
 from tests.auth_support import bearer, mint_token, worker_headers, worker_headers_for_run
 
 # Generated requests per operation (plus schemathesis' coverage cases); ROADLAB_FUZZ_EXAMPLES=500 for a deep run.
@@ -254,23 +254,38 @@ _MUTATING_SUFFIXES = (
 )
 
 
+# Of those, the ones that change the recordings, fits or references themselves (the others only
+# consume the rig-side objects: rigs, workers, runs, campaigns, jobs, users).
+_DATA_PREFIXES = ("/api/recordings", "/api/fits", "/api/references")
+
+
 def _mutates(label: str) -> bool:
     method, _, path = label.partition(" ")
     return method in ("DELETE", "PATCH") or path.endswith(_MUTATING_SUFFIXES)
 
 
+def _mutates_data(label: str) -> bool:
+    return _mutates(label) and label.partition(" ")[2].startswith(_DATA_PREFIXES)
+
+
 @pytest.fixture
 def seeds(fuzz_client: TestClient, request: pytest.FixtureRequest) -> Iterator[Seeds]:
-    """Live objects for the operation under test: shared by read-only operations, fresh for mutating ones."""
+    """Live objects for the operation under test: shared by read-only operations, fresh for mutating
+    ones (a mutating operation that leaves recordings, fits and references alone gets fresh rig-side
+    objects on the shared recording, fit and reference, as long as those still exist)."""
     label = getattr(request.node, "operation_label", "") or ""
     # the seeding admin's token may have been revoked (or its user disabled) by a fuzzed request
     fuzz_client.headers["Authorization"] = bearer(mint_token("admin", user=_fuzz_admin()))["Authorization"]
-    if _mutates(label) or "shared" not in _CURRENT:
+    shared = _CURRENT.get("shared")
+    if shared is None or _mutates_data(label):
         made = seed(fuzz_client, next(_SEED_INDEX))
-        if not _mutates(label):
+        if shared is None and not _mutates(label):
             _CURRENT["shared"] = made
+    elif _mutates(label):
+        data = shared.data if shared.data.exist(fuzz_client) else None
+        made = seed(fuzz_client, next(_SEED_INDEX), data)
     else:
-        made = _CURRENT["shared"]
+        made = shared
     _CURRENT["seeds"] = made
     yield made
     _CURRENT.pop("seeds", None)
@@ -587,11 +602,12 @@ def test_non_utf8_bodies_are_4xx(client: TestClient) -> None:
 
 def test_huge_query_numbers_are_4xx(client: TestClient) -> None:
     """Sampling knobs far beyond their range (points, rates, windows) are refused, not allocated."""
-    from tests.server.fits.recording_helpers import create_fit, upload_recording
+    from tests.server.fits.recording_helpers import create_fit, created, upload_recording
 
     fit_id = create_fit(client, upload_recording(client))["id"]
     r = client.post("/api/references", json={"front_fit_id": fit_id, "delay_s": 0.1, "scale_to_fit": True})
-    assert r.status_code == 201 and r.json()["id"] == 1, r.text
+    # 202 + job when the reference takes longer than the module's 5 s inline wait (a loaded machine)
+    assert created(client, r)["id"] == 1, r.text
     probe = _Probe(client)
     cases = [
         ("/api/recordings/1/channels/az_front/samples", {"max_points": 10**9}),
@@ -819,8 +835,9 @@ def test_reads_of_odd_accepted_recordings_are_not_5xx(client: TestClient) -> Non
         "one tick": one.to_npz_bytes(),
     }
     probe = _Probe(client)
+    data = seed_data(client, 0)  # one recording, fit and reference; a leased run of its own per archive
     for index, (name, archive) in enumerate(odd.items()):
-        seeds = seed(client, index)
+        seeds = seed(client, index, data)
         meta = json.dumps(
             {"lease_token": seeds.lease_token, "status": "completed", "reason": None, "safety_events": []}
         )
