@@ -12,13 +12,16 @@ Damage kept: references shaped for the default rig (RigEnvelope(); its limits ar
   keep-dmg   roadlab_core.fatigue.reference_damage.shape_keeping_damage: fit_to_capacity on
              the reference's 1 kHz samples (only content beyond the capacity attenuated),
              then shaped again by shape_reference from those samples so the same checks pass
+  edited     either reference then fatigue-edited (roadlab_core.fatigue.damage_options.shape_for_damage,
+             edit_keep 0.95, 1 s windows, 0.1 s splice fades): time saved and damage kept of the road
+             (--editing prints only this table)
 Damage kept = pseudo-damage (sum n S^k, displacement ranges) of the final reference over that
 of the same reference at scale 1 (the road as the rig should play it, with the same fades),
 per actuator; the table shows the worse actuator. Cases: the Belgian-block file (harmonic fits
 K = 72, 0.5-25 Hz, of three 10 s windows; rear delay = wheelbase / 20 km/h) and ISO 8608 roads
 (class A-D, 60 s at 20 and 50 km/h).
 
-    .venv/bin/python benchmarks/fatigue.py [--json] [--quick] [--repeat 3]
+    .venv/bin/python benchmarks/fatigue.py [--json] [--quick] [--repeat 3] [--editing]
 """
 
 from __future__ import annotations
@@ -187,6 +190,56 @@ def damage_cases(quick: bool) -> list[dict[str, Any]]:
     return rows
 
 
+def editing_cases(quick: bool) -> list[dict[str, Any]]:
+    """Fatigue editing (keep 95 %) of the global and keep-damage references: time saved, damage kept."""
+    from roadlab_core.fatigue.damage_options import DamageOptions, shape_for_damage
+    from roadlab_core.signal.envelope import RigEnvelope
+    from roadlab_core.signal.reference import ShapingOptions, delayed_pair
+
+    env = RigEnvelope()
+    modes = {
+        "global": ShapingOptions(scale_to_fit=True, scale_to_velocity=True, scale_to_acceleration=True),
+        "keep_damage": ShapingOptions(scale_to_fit=True),
+    }
+    rows = []
+    for name, source, domain in _belgian_sources(quick) + _iso_sources(quick)[:2]:
+        speed = 20.0 / 3.6 if "Belgian" in name or "20 km/h" in name else 50.0 / 3.6
+        pair = delayed_pair(source, env.rear_delay_s(speed), domain)
+        for mode, opt in modes.items():
+            t0 = time.perf_counter()
+            res = shape_for_damage(*pair, env, opt, DamageOptions(mode="keep_damage" if mode == "keep_damage"
+                                                                   else "scale", edit_keep=0.95))  # fmt: skip
+            ed = res.report["editing"]
+            rows.append(
+                {
+                    "case": name,
+                    "mode": mode,
+                    "source_s": ed["source_duration_s"],
+                    "edited_s": ed["edited_duration_s"],
+                    "time_saved_pct": ed["time_saved_pct"],
+                    "splices": len(ed["splices_s"]),
+                    "reshape_scale": ed["reshape_scale"],
+                    "damage_kept_of_road": res.report["worst_damage_kept"],
+                    "seconds": time.perf_counter() - t0,
+                }
+            )
+    return rows
+
+
+def _print_editing(rows: list[dict[str, Any]]) -> None:
+    print(
+        "Fatigue editing (keep >= 95 % of every actuator's damage), damage kept of the road, worse actuator"
+    )
+    print(f"{'case':<30} {'mode':<12} {'source s':>8} {'edited s':>8} {'saved %':>7} {'splices':>7} "
+          f"{'rescale':>7} | {'k=3':>8} {'k=5':>8} {'k=8':>8}")  # fmt: skip
+    for r in rows:
+        d = r["damage_kept_of_road"]
+        print(
+            f"{r['case']:<30} {r['mode']:<12} {r['source_s']:8.2f} {r['edited_s']:8.2f} {r['time_saved_pct']:7.1f} "
+            f"{r['splices']:7d} {r['reshape_scale']:7.3f} | {_pct(d['3'])} {_pct(d['5'])} {_pct(d['8'])}"
+        )
+
+
 def _pct(v: float) -> str:
     p = 100.0 * v
     return f"{p:8.3g}" if p >= 0.001 else f"{p:8.1e}"
@@ -199,7 +252,15 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--quick", action="store_true", help="5 minutes of signal, fewer cases (smoke test)")
     parser.add_argument("--repeat", type=int, default=3, help="timing repetitions, best kept")
+    parser.add_argument("--editing", action="store_true", help="only the fatigue-editing table")
     args = parser.parse_args()
+    if args.editing:
+        editing = editing_cases(args.quick)
+        if args.json:
+            print(json.dumps({"editing": editing}, indent=2))
+        else:
+            _print_editing(editing)
+        return 0
     counting = counting_cases(args.repeat, args.quick)
     damage = damage_cases(args.quick)
     if args.json:
@@ -237,6 +298,8 @@ def main() -> int:
             f"{_pct(g['3']):>10} {_pct(g['5'])} {_pct(g['8'])} | {_pct(kd['3'])} {_pct(kd['5'])} {_pct(kd['8'])} "
             f"{r['keep_damage_max_deviation_mm']:7.2f} {r['keep_damage_velocity_pct'] or 0:5.0f}"
         )
+    print()
+    _print_editing(editing_cases(args.quick))
     return 0
 
 

@@ -8,8 +8,9 @@ The one entry the services use (`shape_for_damage`):
   acceleration capacity is attenuated (roadlab_core/fatigue/shaping.py);
 - `edit_keep` (either mode) shortens the reference by fatigue editing: it is sampled at the
   loop rate, `edit_for_damage` drops the windows that do least damage while every actuator
-  keeps >= edit_keep of its damage, and the edited samples are shaped again by
-  `shape_reference` (20 ms fade: the samples are faded already), so every limit check applies.
+  keeps >= edit_keep of its damage, and the edited samples are shaped again (20 ms fade: the
+  samples are faded already) in the same mode: scaled as a whole, or, in keep_damage, with only
+  what a splice's cross-fade made too fast attenuated; every limit check applies.
 
 Damage kept is per actuator and slope, of the road as the rig should play it (the requested
 scale, the window and fades, unedited): lambda^k for plain scaling, counted otherwise (final
@@ -152,18 +153,19 @@ def shape_for_damage(
             _played(ref, rate_hz), rate_hz, names=ACTUATORS, keep=dmg.edit_keep,
             window_s=dmg.edit_window_s, fade_s=dmg.edit_fade_s, slopes=ks,
         )  # fmt: skip
-        x = edit.x
-        t = np.arange(x.shape[0]) / rate_hz
-        ref = shape_reference(
-            *channel_pair(SampledDisplacement(t, x[:, 0]), SampledDisplacement(t, x[:, 1])),
-            env,
-            ShapingOptions(
-                scale_to_fit=True, scale_to_velocity=True, scale_to_acceleration=True,
-                fade_s=min(opt.fade_s, RESHAPE_FADE_S),
-            ),
-        )  # fmt: skip
+        t = np.arange(edit.x.shape[0]) / rate_hz
+        pair = channel_pair(SampledDisplacement(t, edit.x[:, 0]), SampledDisplacement(t, edit.x[:, 1]))
+        fade = min(opt.fade_s, RESHAPE_FADE_S)
+        if dmg.mode == "keep_damage":  # a splice's cross-fade may be too fast: attenuate only that
+            again = shape_keeping_damage(*pair, env, ShapingOptions(scale_to_fit=True, fade_s=fade),
+                                         rate_hz=rate_hz, slopes=ks)  # fmt: skip
+            ref, t, x = again.reference, again.t_s, again.x_m
+        else:  # scaled as a whole like the reference it came from
+            x = edit.x
+            ref = shape_reference(*pair, env, ShapingOptions(
+                scale_to_fit=True, scale_to_velocity=True, scale_to_acceleration=True, fade_s=fade))  # fmt: skip
         final_q = _played(ref, rate_hz)
-        report["editing"] = {**edit.to_dict(), "reshape_scale": ref.scale}
+        report["editing"] = {**edit.to_dict(), "reshape_scale": ref.scale, "reshape_mode": dmg.mode}
         report["damage_kept"] = {
             a: damage_kept(road_q[:, i], final_q[:, i], ks) for i, a in enumerate(ACTUATORS)
         }

@@ -484,11 +484,16 @@ def _block_report(
         block_target = {a: dict.fromkeys(ks, 0.0) for a in ACTUATORS}
     elif target is not None:
         row = references.get_reference(session, blk.reference_id)
-        road_km = _road_km(row, target.road_km)
-        block_target = {
-            a: {k: per_rep[a][k] / _kept(row, a, float(k)) * target.distance_km / road_km for k in ks}
-            for a in ACTUATORS
-        }
+        try:
+            road_km = _road_km(row, target.road_km)
+            block_target = {
+                a: {k: per_rep[a][k] / _kept(row, a, float(k)) * target.distance_km / road_km for k in ks}
+                for a in ACTUATORS
+            }
+        except DomainError as exc:  # e.g. no road speed to turn km into repetitions: the runs still count
+            problem = f"no damage target for this block: {exc.detail}"
+            road_km = None
+            block_target = {a: dict.fromkeys(ks, 0.0) for a in ACTUATORS}
     else:  # the campaign as built: its repetitions of the reference as commanded
         block_target = {a: {k: per_rep[a][k] * blk.repetitions for k in ks} for a in ACTUATORS}
     runs_d = [

@@ -271,7 +271,13 @@ def test_whole_job_in_the_browser(stack, shared_data: Path) -> None:  # type: ig
         page.goto(server.url + "/#campaigns")
         page.wait_for_selector("#campaign-form")
         page.fill("#campaign-form [name=name]", "Cobblestones once")
-        page.fill("#campaign-form [name=reps]", "1")
+        # the damage planner in the builder: "equivalent to 1 km" (0.1 km a repetition) fills the repetitions
+        page.fill("#campaign-form [name=target_km]", "1")
+        page.fill("#campaign-form [name=road_km]", "0.1")
+        page.click("#campaign-form .plan-button")
+        page.wait_for_selector("#campaign-form .block-plan table")
+        assert int(page.input_value("#campaign-form [name=reps]")) >= 1
+        page.fill("#campaign-form [name=reps]", "1")  # one run is enough here
         page.click("#campaign-form button[type=submit]")
         page.wait_for_selector("text=#1 Cobblestones once")
         shot(page, "14-campaigns")

@@ -78,3 +78,19 @@ def test_the_floor_refuses_global_scaling_that_throws_the_damage_away() -> None:
 def test_bad_options_are_refused(kw: dict, match: str) -> None:
     with pytest.raises(InvalidInput, match=match):
         DamageOptions(**kw)
+
+
+def test_keep_damage_and_editing_together_stay_within_the_rig() -> None:
+    fast = ShapingOptions(scale=3.0, scale_to_fit=True, fade_s=0.5)  # the cobbles x 3 are too fast
+    res = shape_for_damage(
+        *_road(), ENV, fast, DamageOptions(mode="keep_damage", edit_keep=0.95), rate_hz=RATE
+    )
+    ed = res.report["editing"]
+    assert ed["reshape_mode"] == "keep_damage" and ed["time_saved_pct"] > 30.0
+    s = res.reference.sample(RATE)
+    assert (
+        np.abs(s.v_m_s).max() <= ENV.max_velocity_m_s and np.abs(s.a_m_s2).max() <= ENV.max_acceleration_m_s2
+    )
+    # counted against the road at scale 3 (the editing's loss included), global scaling reported beside it
+    glob = res.report["global_scaling"]["damage_kept"]["5"]
+    assert 0 < res.report["worst_damage_kept"]["5"] <= 1.0 and glob < 1.0

@@ -94,3 +94,33 @@ def test_an_edited_reference_is_shorter_keeps_the_damage_and_plans_on_its_road(c
     # a window too long for the reference: the editing's reason, 422
     long = _post(client, fit, edit_keep=0.95, edit_window_s=20.0)
     assert long.status_code == 422 and "three" in long.text, long.text
+
+
+def test_upload_form_takes_the_damage_options_and_a_target_without_road_speed_is_a_block_problem(
+    client,
+) -> None:
+    from tests.server.references.test_references_api import _displacement_csv
+    from tests.server.runs.lab import Lab
+
+    files = {"file": ("ref.csv", _displacement_csv(), "text/csv")}
+    bad = client.post("/api/references/upload", files=files, data={"mode": "all"})
+    assert bad.status_code == 422 and "mode" in bad.text
+    r = client.post("/api/references/upload", files=files, data={"mode": "keep_damage", "fade_s": "0.5"})
+    assert r.status_code == 201, r.text
+    ref = r.json()
+    rep = ref["options"]["damage_shaping"]
+    # a 10 mm 1.2 Hz sine is well within the rig: kept whole
+    assert rep["mode"] == "keep_damage" and min(rep["worst_damage_kept"].values()) > 0.99
+    # an upload has no road speed: a km target cannot be planned for it, and the report says so per block
+    rig = Lab(client).rig()
+    c = client.post("/api/campaigns", json={"name": "u", "rig_id": rig["id"],
+                                            "blocks": [{"reference_id": ref["id"], "repetitions": 2}]})  # fmt: skip
+    assert c.status_code == 201, c.text
+    cid = c.json()["id"]
+    assert client.put(f"/api/campaigns/{cid}/damage-target", json={"distance_km": 10.0}).status_code == 200
+    report = client.get(f"/api/campaigns/{cid}/report")
+    assert report.status_code == 200, report.text
+    block = report.json()["damage"]["blocks"][0]
+    assert "no damage target for this block" in block["problem"] and "road_km" in block["problem"]
+    plan = client.post("/api/campaigns/plan", json={"reference_id": ref["id"], "distance_km": 10.0})
+    assert plan.status_code == 422 and "road_km" in plan.text
