@@ -53,6 +53,7 @@ from roadlab_core.signal.reference import (
 )
 from roadlab_core.signal.sampled_displacement import SampledDisplacement
 
+MAX_SCALE_RATIO = 1e6  # requested / achievable scale beyond which damage kept is meaningless [1]
 Mode = Literal["scale", "keep_damage"]
 MODES: tuple[str, ...] = ("scale", "keep_damage")
 
@@ -144,6 +145,11 @@ def shape_for_damage(
             "damage": "(scale / requested)^k: every cycle range is multiplied by scale / requested",
         }
     report["road_duration_s"] = ref.duration_s
+    if not requested <= MAX_SCALE_RATIO * ref.scale:
+        raise InvalidInput(
+            f"the requested scale {requested:.3g} is {requested / ref.scale:.3g} times what the rig allows: the "
+            "road's damage cannot be kept or counted at that scale; lower the scale or the target peak"
+        )
     if dmg.min_damage_kept is not None:
         _check_floor(report, dmg.min_damage_kept)  # before editing, which only lowers it
     if dmg.edit_keep is not None:
@@ -176,6 +182,8 @@ def shape_for_damage(
     report["worst_damage_kept"] = {
         k_key(k): min(report["damage_kept"][a][k_key(k)] for a in ACTUATORS) for k in ks
     }
+    if not _finite(report):  # e.g. cycle ranges^k beyond float range: never store or answer NaN
+        raise InvalidInput("the damage kept could not be counted in floating point (ranges^k overflow)")
     report["options"] = {
         "mode": dmg.mode,
         "min_damage_kept": dmg.min_damage_kept,
@@ -184,6 +192,14 @@ def shape_for_damage(
         "edit_fade_s": dmg.edit_fade_s,
     }
     return DamageShaped(ref, t, x, report)
+
+
+def _finite(v: Any) -> bool:
+    if isinstance(v, dict):
+        return all(_finite(x) for x in v.values())
+    if isinstance(v, list | tuple):
+        return all(_finite(x) for x in v)
+    return not isinstance(v, float) or math.isfinite(v)
 
 
 def _check_floor(report: dict[str, Any], floor: float) -> None:

@@ -94,3 +94,12 @@ def test_keep_damage_and_editing_together_stay_within_the_rig() -> None:
     # counted against the road at scale 3 (the editing's loss included), global scaling reported beside it
     glob = res.report["global_scaling"]["damage_kept"]["5"]
     assert 0 < res.report["worst_damage_kept"]["5"] <= 1.0 and glob < 1.0
+
+
+def test_a_scale_far_beyond_the_rig_is_refused_not_counted_to_nan() -> None:
+    huge = ShapingOptions(scale=1e12, scale_to_fit=True, scale_to_velocity=True, scale_to_acceleration=True)
+    with pytest.raises(InvalidInput, match="times what the rig allows"):
+        shape_for_damage(*_road(), ENV, huge, DamageOptions(edit_keep=0.95), rate_hz=RATE)
+    with pytest.raises(InvalidInput):  # keep_damage: refused too (by the count or by the scale check)
+        shape_for_damage(*_road(), ENV, replace(huge, scale_to_velocity=False, scale_to_acceleration=False),
+                         DamageOptions(mode="keep_damage"), rate_hz=RATE)  # fmt: skip
