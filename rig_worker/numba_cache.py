@@ -21,6 +21,9 @@ _ROOT = Path(__file__).resolve().parent  # rig_worker/
 _SOURCES = ("plant", "controllers", "sim", "safety", "link")  # packages whose source the loops compile in
 _CACHED = ("plant", "controllers", "sim", "link")  # packages whose cache entries hold callers across files
 _STAMP_NAME = "compiled-loop-sources.sha256"  # kept in the plant package's cache directory
+# files of those packages with no compiled code in them: the tuned gains reach the loop as arrays
+# (ControllerSpec.build), so re-tuning a preset must not cost a full recompile of the loop
+_NOT_COMPILED = ("controllers/presets.py",)
 
 
 def sources_fingerprint() -> str:
@@ -28,6 +31,8 @@ def sources_fingerprint() -> str:
     h = hashlib.sha256()
     for pkg in _SOURCES:
         for path in sorted((_ROOT / pkg).glob("*.py")):
+            if f"{pkg}/{path.name}" in _NOT_COMPILED:
+                continue
             h.update(path.name.encode())
             h.update(path.read_bytes())
     return h.hexdigest()

@@ -42,3 +42,25 @@ def test_stale_entries_are_deleted_where_numba_reads_them(
     (root / "safety" / "mod.py").write_text("x = 2\n")  # an inlined dependency changed
     assert numba_cache.invalidate_if_sources_changed()
     assert not entry.exists()
+
+
+def test_a_preset_edit_keeps_the_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """controllers/presets.py holds data only (gains reach the loop as arrays): re-tuning is no recompile."""
+    root = tmp_path / "rig_worker"
+    for pkg in ("plant", "controllers", "sim", "safety"):
+        (root / pkg).mkdir(parents=True)
+        (root / pkg / "mod.py").write_text("x = 1\n")
+    (root / "controllers" / "presets.py").write_text("K = 1.0\n")
+    monkeypatch.setattr(numba_cache, "_ROOT", root)
+    monkeypatch.setattr(config, "CACHE_DIR", "")
+    numba_cache.invalidate_if_sources_changed()
+    (root / "controllers" / "presets.py").write_text("K = 2.0\n")
+    assert not numba_cache.invalidate_if_sources_changed()
+    (root / "controllers" / "mod.py").write_text("x = 2\n")
+    assert numba_cache.invalidate_if_sources_changed()
+
+
+def test_the_files_left_out_of_the_fingerprint_compile_nothing() -> None:
+    for name in numba_cache._NOT_COMPILED:
+        source = (numba_cache._ROOT / name).read_text()
+        assert "numba" not in source and "njit" not in source, name
