@@ -65,6 +65,12 @@ class Settings(BaseSettings):
         " they also run SCHED_BATCH on Linux)",
     )
     job_timeout_s: float = Field(default=900.0, gt=0, description="A job running longer is killed [s]")
+    result_child_bytes: int = Field(
+        default=1024 * 1024,
+        ge=0,
+        description="A run-result upload larger than this is parsed and its report built in a child"
+        " process (the jobs' limits), its lease held meanwhile; smaller ones in the request thread [bytes]",
+    )
     job_memory_mb: int = Field(
         default=2048, ge=64, description="A job whose resident memory passes this is killed [MiB]"
     )

@@ -7,17 +7,21 @@ from typing import Annotated
 
 from fastapi import APIRouter, BackgroundTasks, File, Form, Response, UploadFile
 from pydantic import ValidationError
+from sqlalchemy.orm import Session
 
 from server.audit import service as audit
 from server.auth.deps import Worker, WorkerDep
 from server.body_limit import upload_endpoint
+from server.config import get_settings
 from server.db import SessionDep, transaction
 from server.errors import BadInput
 from server.fatigue import service as fatigue
 from server.ids import DbId
+from server.jobs.child import call_in_child
 from server.kit.validation import validation_message
 from server.runs.schemas import RunRead
 from server.workers import service
+from server.workers.result_prep import digest_of, prepare_result
 from server.workers.schemas import (
     ClaimResponse,
     HeartbeatBody,
@@ -80,6 +84,24 @@ def heartbeat(run_id: DbId, body: HeartbeatBody, worker: Worker, session: Sessio
     return service.heartbeat(session, run_id, body.lease_token, body.progress)
 
 
+def _submit(session: Session, run_id: int, upload: service.Upload) -> ResultAccepted:
+    """A small upload is parsed in the request thread (milliseconds); a large one first in a child
+    process (ROADLAB_RESULT_CHILD_BYTES), the run's lease held meanwhile and no transaction open."""
+    if len(upload.recording) <= get_settings().result_child_bytes:
+        return service.submit_result(session, run_id, upload)
+    duplicate = service.hold_lease_for_upload(run_id, upload, digest_of(upload.recording))
+    if duplicate is not None:
+        return duplicate
+    try:
+        prepared = call_in_child(
+            prepare_result, upload.recording, upload.meta, what="the run result's report"
+        )
+    except BaseException:
+        service.end_lease_hold(run_id, upload.meta.lease_token)  # refused: an ordinary lease again
+        raise
+    return service.submit_result(session, run_id, upload, prepared)
+
+
 @router.post("/runs/{run_id}/result", response_model=ResultAccepted)
 @upload_endpoint
 def result(
@@ -102,7 +124,7 @@ def result(
         raise BadInput(f"meta: {validation_message(exc, root='meta', max_errors=1)}") from None
     # the whole body is capped at max_upload_bytes (@upload_endpoint), so the file part is too
     data = recording.file.read()
-    accepted = service.submit_result(session, run_id, service.Upload(meta=parsed, recording=data))
+    accepted = _submit(session, run_id, service.Upload(meta=parsed, recording=data))
     detail = {"status": parsed.status, "bytes": len(data), "duplicate": getattr(accepted, "duplicate", None)}
     audit.record(session, worker, "run.result", "run", run_id, detail)
     if not getattr(accepted, "duplicate", False):  # the damage, counted in a child once this is stored

@@ -2,29 +2,22 @@
 
 from __future__ import annotations
 
-import hashlib
-import io
 import secrets
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import TYPE_CHECKING
 
-import numpy as np
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.exc import ObjectDeletedError, StaleDataError
 
-from roadlab_core.errors import TooLarge as CoreTooLarge
 from roadlab_core.json_safe import json_safe
 from roadlab_core.loop_rate import LOOP_RATE_HZ
-from roadlab_core.wire.run_recording import RunRecording
 from server.auth.principal import Principal
 from server.config import get_settings
-from server.db import utcnow
-from server.errors import BadInput, Conflict, Forbidden, LeaseLost, NotFound, TooLarge
-from server.reports.run_report import build_run_report
+from server.db import transaction, utcnow
+from server.errors import Conflict, Forbidden, LeaseLost, NotFound
 from server.rigs import service as rigs
 from server.rigs.schemas import RigCreate, RigUtilisation
 from server.runs import service as runs
@@ -32,6 +25,7 @@ from server.runs.models import ACTIVE_STATES, Run
 from server.runs.schemas import ControllerSpec, RunProgress, RunRead
 from server.workers import repository
 from server.workers.models import Worker
+from server.workers.result_prep import Prepared, digest_of, prepare_result
 from server.workers.schemas import (
     ClaimResponse,
     HeartbeatResponse,
@@ -220,7 +214,9 @@ def heartbeat(
 ) -> HeartbeatResponse:
     now = utcnow()
     run = fenced_run(session, run_id, lease_token, now)
-    run.lease_expires_at = _lease_until(now)
+    assert run.lease_expires_at is not None  # fenced_run refuses a run without one
+    # never shortens the lease: one held while a large result is prepared (hold_lease_for_upload)
+    run.lease_expires_at = max(run.lease_expires_at, _lease_until(now))
     run.heartbeat_at = now
     if progress is not None:
         run.progress = json_safe(progress.model_dump())
@@ -240,87 +236,78 @@ class Upload:
     recording: bytes
 
 
-def _is_deflated_zip(data: bytes) -> bool:
-    """True when every member of the npz is already deflate-compressed (store it as uploaded)."""
-    try:
-        with zipfile.ZipFile(io.BytesIO(data)) as z:
-            return all(info.compress_type == zipfile.ZIP_DEFLATED for info in z.infolist())
-    except (zipfile.BadZipFile, OSError):
-        return False
-
-
-# Channels the supervisor checks every tick: a completed run has finite values in all of them.
-_SUPERVISED_CHANNELS = ("ref_x_m", "x_m", "u_v")
-
-
-def completed_recording_problem(recording: RunRecording) -> str | None:
-    """Why `recording` cannot be the result of a run that played its whole reference, or None.
-
-    A failed or aborted run may end with non-finite samples (the broken transducer it tripped
-    on is evidence worth keeping) or hold none at all (refused before it moved). A completed
-    run recorded ticks, and finite ones: the supervisor trips on non-finite feedback or command.
-    """
-    if recording.n == 0:
-        return (
-            "a completed run must hold its recorded ticks, this one has none (N = 0); "
-            "report failed or aborted with the reason"
+def _duplicate_or_conflict(session: Session, run: Run, upload: Upload, digest: str) -> ResultAccepted | None:
+    """The stored outcome when this exact upload (lease token, content, status) was accepted
+    already; LeaseLost when another result was; None when the run has none yet."""
+    existing = runs.result_of(session, run.id)
+    if existing is None:
+        return None
+    same = existing.lease_token == upload.meta.lease_token and existing.recording_sha256 == digest
+    if same and existing.status == upload.meta.status:
+        return ResultAccepted(
+            run_id=run.id, state=run.state, recording_bytes=existing.recording_bytes, duplicate=True
         )
-    for name in _SUPERVISED_CHANNELS:
-        bad = np.flatnonzero(~np.isfinite(getattr(recording, name)).all(axis=1))
-        if bad.size:
-            k = int(bad[0])
-            return (
-                f"a completed run cannot hold non-finite samples: {name} at tick {k} "
-                f"(t = {recording.t_s[k]:.6g} s); the supervisor trips on those, "
-                "report failed with the trip"
-            )
+    raise LeaseLost(f"run {run.id} already has an accepted result; this upload was not stored")
+
+
+def _check_can_end(run: Run, upload: Upload) -> None:
+    if upload.meta.status == "completed" and run.state != "running":
+        raise Conflict(f"run {run.id} is {run.state}: a run that never started cannot be completed")
+
+
+def hold_lease_for_upload(run_id: int, upload: Upload, digest: str) -> ResultAccepted | None:
+    """Before a large upload is prepared in a child process (seconds on a loaded machine): in a
+    short transaction of its own, check the lease as the upload arrives and extend it by the
+    child's time limit, so the reaper does not interrupt (and retry) a run whose result is being
+    prepared because heartbeats were slow meanwhile. The stored outcome for a duplicate upload."""
+    now = utcnow()
+    with transaction() as session:
+        run = runs.get_run(session, run_id, for_update=True)
+        if (duplicate := _duplicate_or_conflict(session, run, upload, digest)) is not None:
+            return duplicate
+        check_lease(run, upload.meta.lease_token, now)
+        _check_can_end(run, upload)
+        held = now + timedelta(seconds=get_settings().lease_seconds + get_settings().job_timeout_s)
+        run.lease_expires_at = max(run.lease_expires_at or held, held)
     return None
 
 
-def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccepted:
+def end_lease_hold(run_id: int, lease_token: str) -> None:
+    """The prepared upload was refused: back to an ordinary lease (from now) if it is still held."""
+    now = utcnow()
+    with transaction() as session:
+        run = runs.get_run(session, run_id, for_update=True)
+        try:
+            check_lease(run, lease_token, now)
+        except LeaseLost:
+            return
+        if runs.result_of(session, run_id) is None:
+            run.lease_expires_at = _lease_until(now)
+
+
+def submit_result(
+    session: Session, run_id: int, upload: Upload, prepared: Prepared | None = None
+) -> ResultAccepted:
     """Store the recording, events and report and end the run, all in this transaction.
 
     Fenced by the lease (token, expiry, state). Re-sending an upload that was already accepted
     with the same token returns the stored outcome (idempotent); anything else after the run
-    ended is 409 and writes nothing.
+    ended is 409 and writes nothing. `prepared`: the upload already parsed (in a child process).
     """
     # All the number crunching before the first statement: on SQLite the transaction holds the
     # database write lock from its first statement, and heartbeats and claims must not wait.
     # (The damage is counted after the answer, in a child process: `count_run_damage`.)
-    digest = hashlib.sha256(upload.recording).hexdigest()
-    try:
-        recording = RunRecording.from_npz_bytes(upload.recording, get_settings().max_decoded_bytes)
-    except CoreTooLarge as exc:
-        raise TooLarge(f"recording: {exc}") from None
-    except ValueError as exc:
-        raise BadInput(f"recording: {exc}") from None
-    if upload.meta.status == "completed":
-        problem = completed_recording_problem(recording)
-        if problem:
-            raise BadInput(f"recording: {problem}")
-    meta = upload.meta
-    report, summary = build_run_report(
-        recording,
-        status=meta.status,
-        reason=meta.reason,
-        safety_events=json_safe([e.model_dump() for e in meta.safety_events]),
-        live_metrics=json_safe(meta.live_metrics),
-    )
-    stored = upload.recording if _is_deflated_zip(upload.recording) else recording.to_npz_bytes()
+    digest = digest_of(upload.recording)
+    if prepared is None:
+        prepared = prepare_result(upload.recording, upload.meta)
+    stored = upload.recording if prepared.stored is None else prepared.stored
 
     now = utcnow()
     run = runs.get_run(session, run_id, for_update=True)  # serialises concurrent uploads of one run
-    existing = runs.result_of(session, run_id)
-    if existing is not None:
-        same = existing.lease_token == upload.meta.lease_token and existing.recording_sha256 == digest
-        if same and existing.status == upload.meta.status:
-            return ResultAccepted(
-                run_id=run_id, state=run.state, recording_bytes=existing.recording_bytes, duplicate=True
-            )
-        raise LeaseLost(f"run {run_id} already has an accepted result; this upload was not stored")
+    if (duplicate := _duplicate_or_conflict(session, run, upload, digest)) is not None:
+        return duplicate
     check_lease(run, upload.meta.lease_token, now)
-    if upload.meta.status == "completed" and run.state != "running":
-        raise Conflict(f"run {run_id} is {run.state}: a run that never started cannot be completed")
+    _check_can_end(run, upload)
     runs.add_result(
         session,
         run_id=run.id,
@@ -332,8 +319,8 @@ def submit_result(session: Session, run_id: int, upload: Upload) -> ResultAccept
         recording_npz=stored,
         recording_bytes=len(stored),
         recording_sha256=digest,
-        report=report,
-        summary=summary,
+        report=prepared.report,
+        summary=prepared.summary,
         uploaded_at=now,
     )
     reason = upload.meta.reason
