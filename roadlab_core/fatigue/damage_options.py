@@ -155,10 +155,13 @@ def shape_for_damage(
     if dmg.edit_keep is not None:
         if road_q is None:
             road_q = _road(ref, requested, rate_hz)
-        edit = edit_for_damage(
-            _played(ref, rate_hz), rate_hz, names=ACTUATORS, keep=dmg.edit_keep,
-            window_s=dmg.edit_window_s, fade_s=dmg.edit_fade_s, slopes=ks,
-        )  # fmt: skip
+        try:
+            edit = edit_for_damage(
+                _played(ref, rate_hz), rate_hz, names=ACTUATORS, keep=dmg.edit_keep,
+                window_s=dmg.edit_window_s, fade_s=dmg.edit_fade_s, slopes=ks,
+            )  # fmt: skip
+        except InvalidInput as exc:  # name the API's fields: "fade" alone reads as the reference's fade_s
+            raise InvalidInput(f"fatigue editing (edit_window_s, edit_fade_s): {exc}") from None
         t = np.arange(edit.x.shape[0]) / rate_hz
         pair = channel_pair(SampledDisplacement(t, edit.x[:, 0]), SampledDisplacement(t, edit.x[:, 1]))
         fade = min(opt.fade_s, RESHAPE_FADE_S)

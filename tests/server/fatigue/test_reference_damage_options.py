@@ -93,7 +93,7 @@ def test_an_edited_reference_is_shorter_keeps_the_damage_and_plans_on_its_road(c
     assert bad_k.status_code == 422 and "known at k = 3, 5, 8" in bad_k.text
     # a window too long for the reference: the editing's reason, 422
     long = _post(client, fit, edit_keep=0.95, edit_window_s=20.0)
-    assert long.status_code == 422 and "three" in long.text, long.text
+    assert long.status_code == 422 and "three" in long.text and "edit_window_s" in long.text, long.text
 
 
 def test_upload_form_takes_the_damage_options_and_a_target_without_road_speed_is_a_block_problem(
