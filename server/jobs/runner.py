@@ -172,7 +172,13 @@ class JobRunner:
         self.url = url
         self._ctx = multiprocessing.get_context("forkserver")
         self._ctx.set_forkserver_preload(
-            ["server.jobs.tasks", "server.fits.service", "server.references.service", "server.jobs.preload"]
+            [
+                "server.jobs.tasks",
+                "server.fits.service",
+                "server.references.service",
+                "server.workers.result_prep",  # a large run result's report (0.2 s of overhead, not 2.5 s)
+                "server.jobs.preload",
+            ]
         )
         self._wake = threading.Event()
         self._stop = threading.Event()
