@@ -20,6 +20,7 @@ from server.db import SessionDep
 from server.errors import BadInput
 from server.ids import MAX_DB_INT, DbId, DbIdFilter, PageDep
 from server.jobs import service as jobs
+from server.jobs.child import call_in_child
 from server.jobs.schemas import AsyncQuery, JobRead
 from server.kit.upload import multipart_form_schema, read_multipart_upload
 from server.kit.validation import validation_message
@@ -172,15 +173,30 @@ def reference_samples(
 ) -> Any:
     """x, v, a, jerk per actuator at t_k = k / rate. npz: arrays t_s (N,), x_m, v_m_s, a_m_s2, j_m_s3 (N, 2)."""
     limit = service.MAX_SAMPLES_NPZ if format == "npz" else service.MAX_SAMPLES_JSON
-    s = service.sample_reference(
-        session, reference_id, rate_hz=rate, start_s=start, end_s=end, max_samples=limit
-    )
     if format == "npz":
+        duration_s = service.get_reference(session, reference_id).duration_s  # 404 before any child
+        if service.expected_samples(duration_s, rate, start, end) > service.CHILD_SAMPLES:
+            content = call_in_child(
+                service.sample_npz_in_child,
+                reference_id,
+                rate,
+                start,
+                end,
+                limit,
+                what="sampling the reference",
+            )
+        else:
+            content = service.sample_reference(
+                session, reference_id, rate_hz=rate, start_s=start, end_s=end, max_samples=limit
+            ).to_npz_bytes()
         return Response(
-            content=s.to_npz_bytes(),
+            content=content,
             media_type="application/octet-stream",
             headers={"Content-Disposition": f'attachment; filename="reference-{reference_id}.npz"'},
         )
+    s = service.sample_reference(
+        session, reference_id, rate_hz=rate, start_s=start, end_s=end, max_samples=limit
+    )
     body = {
         "reference_id": reference_id,
         "rate_hz": rate,

@@ -404,6 +404,35 @@ def shaped_reference(session: Session, reference_id: int) -> ShapedReference:
     return shaped
 
 
+# An npz answer of more samples than this is sampled and encoded in a child process (the jobs'
+# limits): 1e6 samples are 72 MB and held the request thread (and /api/health) for 3.3 s. Fewer,
+# and every JSON answer (at most MAX_SAMPLES_JSON), in the request thread, with the rebuilt
+# reference cached in this process (a child rebuilds it: its cost is paid per large answer).
+CHILD_SAMPLES = 250_000
+
+
+def expected_samples(duration_s: float, rate_hz: float, start_s: float | None, end_s: float | None) -> float:
+    """Samples an answer holds for a reference of `duration_s` (a bad rate or range: 0, refused later)."""
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        return 0.0
+    lo = 0.0 if start_s is None or not math.isfinite(start_s) else max(start_s, 0.0)
+    top = duration_s + 1.0 / rate_hz
+    hi = top if end_s is None or not math.isfinite(end_s) else min(end_s, top)
+    return (hi - lo) * rate_hz + 1
+
+
+def sample_npz_in_child(
+    reference_id: int, rate_hz: float, start_s: float | None, end_s: float | None, max_samples: int
+) -> bytes:
+    """`sample_reference` encoded as npz, in a child process (server/jobs/child.py) on a read-only session."""
+    from server.db import new_session
+
+    with new_session(read_only=True) as session:
+        return sample_reference(
+            session, reference_id, rate_hz=rate_hz, start_s=start_s, end_s=end_s, max_samples=max_samples
+        ).to_npz_bytes()
+
+
 def sample_reference(
     session: Session,
     reference_id: int,
@@ -419,9 +448,7 @@ def sample_reference(
     for label, value in (("start", start_s), ("end", end_s)):
         if value is not None and not math.isfinite(value):
             raise BadInput(f"{label} must be a finite number of seconds, got {value!r}")
-    lo = 0.0 if start_s is None else max(start_s, 0.0)
-    hi = shaped.duration_s + 1.0 / rate_hz if end_s is None else min(end_s, shaped.duration_s + 1.0 / rate_hz)
-    expected = (hi - lo) * rate_hz + 1
+    expected = expected_samples(shaped.duration_s, rate_hz, start_s, end_s)
     # t, and x, v, a, jerk of two actuators: 9 float64 per sample, held while the answer is encoded
     check_decoded(
         int(min(max(expected, 0.0), 2.0**62)) * 9,
