@@ -12,7 +12,8 @@ Protocol (identical for each controller, issue 10):
   nominal rig with valve gain x1.5 and one extra tick of delay, `mc_rigs.stress_rig`, with its
   wheel-pan mode at the default 60 Hz and at the ends of the documented range, 30 and 100 Hz:
   STRESS_MODES_HZ; and the two slow corners of the documented ranges, `mc_rigs.corner_rigs`:
-  valve 50 Hz / zeta 0.5 / gain x1.25, 2.99 ticks, on soft and on stiff hydraulics); if one does not complete (limit cycle, trip, divergence) it scores STRESS_FAIL
+  valve 50 Hz / zeta 0.5 / gain x1.25, 2.99 ticks, on soft and on stiff hydraulics, each on the
+  road and on a 1-30 Hz sine sweep); if one does not complete (limit cycle, trip, divergence) it scores STRESS_FAIL
   and the training runs are skipped. The margin is a constraint, not a cost: gains are chosen
   for it first, for RMSE second.
 - Per case cost: relative RMSE (mean of front and rear) + U_WEIGHT x max(0, u_rms / u_ff -
@@ -114,7 +115,7 @@ SPACES: dict[str, tuple[ControllerSpec, tuple[Dim, ...]]] = {
             Dim("kd_v_s_m", 0.01, 30.0),
             Dim("kff_v_s_m", 8.0, 25.0, log=False),
             Dim("derivative_cutoff_hz", 20.0, 400.0),
-            Dim("kaff_v_s2_m", -0.05, 0.05, log=False),
+            Dim("kaff_v_s2_m", -0.1, 0.1, log=False),  # widened from +/-0.05: the optimum ended on it twice
             Dim("kdp_v_pa", 1e-9, 1e-5),
             Dim("dp_highpass_hz", 0.1, 20.0),
         ),
@@ -153,6 +154,7 @@ def training_set(n_rigs: int = N_RIGS, duration_s: float = TRAINING_S) -> list[t
     return [(refs[k % len(refs)], rig) for k, rig in enumerate(mc_rigs.training_rigs(n_rigs))]
 
 
+STRESS_SWEEP_HZ = (1.0, 30.0)  # log sweep of the corner stress runs
 STRESS_MODES_HZ = (None, 30.0, 100.0)  # wheel-pan mode of the stress rigs (None: the default rig's)
 
 
@@ -163,7 +165,10 @@ def stress_cases() -> list[tuple[Any, PlantParams]]:
     ref = mc_rigs.road(mc_rigs.TRAINING_ROADS[1], STRESS_S)
     rig = mc_rigs.stress_rig(mc_rigs.DIFFERENTIAL)
     cases = [(ref, rig if f is None else replace(rig, structural_mode_hz=f)) for f in STRESS_MODES_HZ]
-    return cases + [(ref, corner) for corner in mc_rigs.corner_rigs().values()]
+    # the corners also on a sine sweep (a training one: the held-out sweeps are 0.5-25 and 5-40 Hz): on
+    # the road alone the tuner ended on the edge of a 30 Hz limit cycle the sweep finds
+    sweep = mc_rigs.sweep_reference(*STRESS_SWEEP_HZ, STRESS_S)
+    return cases + [(r, corner) for corner in mc_rigs.corner_rigs().values() for r in (ref, sweep)]
 
 
 def feedforward_u_rms(ref: Any, rig: PlantParams) -> np.ndarray:

@@ -4,10 +4,10 @@ Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`
 Nelder-Mead search over the log of the listed gains, started from the previous preset (backstepping:
 from a hand-found stable point, adaptive: from the tuned backstepping gains), the same budget of
 objective evaluations per controller (TUNING_BUDGET), on the Monte-Carlo protocol of issue 10: 50
-random training rigs drawn from the documented ranges (benchmarks/mc_rigs.py), 15 s (the protocol
-asks 30 s: halved for this session's machine) on one of 4 training roads each, three stress rigs
-(valve gain x1.5, one extra tick of delay, wheel-pan mode 60, 30 and 100 Hz) that must complete
-first, objective (mean + worst) / 2 of relative RMSE plus a u_rms penalty (10+ for a trip).
+random training rigs drawn from the documented ranges (benchmarks/mc_rigs.py), 30 s (backstepping,
+pid-dp; 15 s for the others) on one of 4 training roads each, stress rigs that must complete first
+(valve gain x1.5, one extra tick of delay, wheel-pan mode 60, 30 and 100 Hz; and the slow corner of
+the documented ranges on soft and stiff hydraulics, mc_rigs.corner_rigs), objective (mean + worst) / 2 of relative RMSE plus a u_rms penalty (10+ for a trip).
 Held-out rigs and roads and the ../shared/data files are never used. Values are the optimiser's
 output rounded to 3 significant digits (TUNED_ON records the run).
 
@@ -19,10 +19,11 @@ Presets:
   adaptive-identified  the same law fed by the identifier's estimates, Eq. 16 adapting
                      corrections of them (tuned separately; tracks worse, see docs/simulation.md)
   backstepping       the same law with adaptation of f1..f3 off, with integral action, the
-                     valve-offset adaptation and an 18.6 Hz low-pass on the load pressure it feeds
+                     valve-offset adaptation and a 16.4 Hz low-pass on the load pressure it feeds
                      back (the wheel-pan mode); the DEFAULT of `roadlab simulate` and the server:
-                     the best on held-out rigs (median RMSE tied with pid-dp, lowest p95 and
-                     max |e|), no limit cycle, gain margin x2.7 on the default rig (docs/simulation.md)
+                     no limit cycle on 360 held-out cases, gain margin x3.7 on the default rig;
+                     since the 2026-12-18 re-tune pid-dp tracks better on held-out rigs (-33 %
+                     median RMSE) and should become the default (docs/simulation.md)
   adaptive-extended  + extended-state observer (velocity and load force), load compensation,
                      desired-trajectory flow compensation and valve-lag compensation
   pid                PID with velocity feed-forward, the plain baseline (the default until the
@@ -38,14 +39,16 @@ from dataclasses import replace
 
 from rig_worker.controllers.spec import BacksteppingGains, ControllerSpec, PidGains
 
-TUNING_BUDGET = 60  # objective evaluations per controller, each 50 random rigs x 15 s + the 3 stress rigs
+TUNING_BUDGET = 60  # objective evaluations per controller, each 50 random rigs x 30 s + the stress rigs
 TUNED_ON = (
     "benchmarks/tune_controllers.py --budget 60 --rigs 50 --duration 15 (local search; credible default rig "
     "with the wheel-pan mode, 2026-12-17); objectives start -> tuned: backstepping 0.131 -> 0.0824, "
     "adaptive 6.38 -> 0.151, pid 0.115 -> 0.105, pid-dp 0.108 -> 0.0836 (adaptive-identified, "
-    "adaptive-extended and paper-gains not re-tuned: tuned on the double-rod rig)"
+    "adaptive-extended and paper-gains not re-tuned: tuned on the double-rod rig); 2026-12-18 with the "
+    "slow-corner stress rigs and --duration 30: backstepping 0.1008 -> 0.0881 (from k2 55), pid-dp 0.0862 -> "
+    "0.0645 (from Kp 2800, corners on the road only); pid and adaptive not re-tuned"
 )
-# the best on held-out rigs of the presets with no limit cycle there and the margin (docs/simulation.md)
+# no limit cycle on the held-out rigs and the largest margin; pid-dp tracks better since 2026-12-18 (docs/simulation.md)
 DEFAULT = "backstepping"
 
 PID = ControllerSpec(
@@ -64,14 +67,14 @@ PID_DP = ControllerSpec(
     name="pid-dp",
     kind="pid",
     pid=PidGains(
-        kp_v_m=3480.0,
-        ki_v_m_s=557.0,
-        kd_v_s_m=11.8,
-        kff_v_s_m=22.8,
-        derivative_cutoff_hz=186.0,
-        kaff_v_s2_m=0.0484,  # ended within 2 % of its search bound (0.05): widen it at the next tuning
-        kdp_v_pa=7.48e-08,
-        dp_highpass_hz=3.06,
+        kp_v_m=2850.0,
+        ki_v_m_s=956.0,
+        kd_v_s_m=11.6,
+        kff_v_s_m=21.1,
+        derivative_cutoff_hz=187.0,
+        kaff_v_s2_m=0.1,  # on its search bound again (widened 0.05 -> 0.1): widen it at the next tuning
+        kdp_v_pa=4.34e-08,
+        dp_highpass_hz=2.57,
     ),
 )
 
@@ -85,16 +88,16 @@ BACKSTEPPING = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=548.0,
-        k2_per_s=103.0,
-        k3_per_s=1480.0,
-        observer_hz=21.5,
-        mass_factor=4.0,  # ended on its old search bound (4; since widened to 10)
-        valve_tau_s=0.00356,
-        command_filter_hz=70.5,
-        bias_gamma=0.345,
-        integral_per_s2=551.0,  # ~ k1: 1 s integral time (set, not tuned)
-        pressure_filter_hz=18.6,  # low-pass on the fed-back load pressure: the wheel-pan mode's filter
+        k1_per_s=612.0,
+        k2_per_s=63.2,
+        k3_per_s=1290.0,
+        observer_hz=22.8,
+        mass_factor=4.72,
+        valve_tau_s=0.00389,
+        command_filter_hz=79.4,
+        bias_gamma=0.282,
+        integral_per_s2=551.0,  # ~ 1 s integral time (set, not tuned)
+        pressure_filter_hz=16.4,  # low-pass on the fed-back load pressure: the wheel-pan mode's filter
     ),
 )
 

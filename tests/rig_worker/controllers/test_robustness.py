@@ -2,10 +2,11 @@
 
 Closed-loop runs of a few seconds on hand-built hard rigs (not the tuner's training rigs, not the
 benchmark's held-out ones): a fast valve and 1 tick of delay with the wheel-pan mode high in its
-range, and the stability requirement's x1.5 valve gain + one extra tick with the pan mode at both
-ends of its range. The supervisor's oscillation detector is the judge (a limit cycle ends the run
-`unstable`). The oracle that the rigs are hard: the same law without its pressure feedback filter
-limit-cycles on them. Plus the filter and the robust adaptation in isolation.
+range, the stability requirement's x1.5 valve gain + one extra tick with the pan mode at both
+ends of its range, and a slow valve with nearly 3 ticks of delay on soft hydraulics. The
+supervisor's oscillation detector is the judge (a limit cycle ends the run `unstable`). The oracle that the rigs are hard: the same law without its pressure feedback filter
+limit-cycles on them (and the gains tuned before the slow corner was a stress rig do on the slow
+valve). Plus the filter and the robust adaptation in isolation.
 """
 
 from __future__ import annotations
@@ -36,7 +37,19 @@ HARD_RIGS = {
     "stress-pan-100Hz": dataclasses.replace(
         NOMINAL, valve_gain_factor=1.5, io_delay_ticks=NOMINAL.io_delay_ticks + 1, structural_mode_hz=100.0
     ),
+    # near the slow corner of the documented ranges (not the tuner's corner rig): a slow, lightly damped
+    # valve, nearly 3 ticks of loop delay, high valve gain on soft hydraulics with the most friction
+    "slow-valve-3-ticks": dataclasses.replace(
+        NOMINAL, valve_freq_hz=51.0, valve_zeta=0.5, io_delay_ticks=2, io_delay_fraction=0.95,
+        valve_gain_factor=1.25, dead_volume_m3=2e-4, coulomb_friction_n=600.0, valve_hysteresis=0.005,
+        valve_threshold=0.002,
+    ),
 }  # fmt: skip
+# the backstepping preset before its slow-corner stress rigs (tuned on 1-2 ticks only): the oracle that
+# "slow-valve-3-ticks" is hard
+BACKSTEPPING_BEFORE_CORNER = {"k1_per_s": 548.0, "k2_per_s": 103.0, "k3_per_s": 1480.0, "observer_hz": 21.5,
+                              "mass_factor": 4.0, "valve_tau_s": 0.00356, "command_filter_hz": 70.5,
+                              "bias_gamma": 0.345, "pressure_filter_hz": 18.6}  # fmt: skip
 MODEL_BASED = ("backstepping", "adaptive")
 
 
@@ -61,6 +74,12 @@ def test_no_limit_cycle_on_an_untuned_hard_rig(name: str, rig: str) -> None:
 @pytest.mark.parametrize("name", MODEL_BASED)
 def test_without_its_pressure_filter_the_law_limit_cycles_there(name: str, rig: str) -> None:
     status, trips, _ = _run(PRESETS[name].with_gains(pressure_filter_hz=0.0), HARD_RIGS[rig])
+    assert status == "unstable" and "oscillation" in trips
+
+
+def test_gains_tuned_without_the_slow_corner_limit_cycle_there() -> None:
+    spec = PRESETS["backstepping"].with_gains(**BACKSTEPPING_BEFORE_CORNER)
+    status, trips, _ = _run(spec, HARD_RIGS["slow-valve-3-ticks"])
     assert status == "unstable" and "oscillation" in trips
 
 
