@@ -27,8 +27,8 @@ class ControllerSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    # the best on held-out rigs of the presets stable with the required margin (valve gain x1.5 and
-    # one extra tick of delay): docs/simulation.md, benchmarks/robustness.py
+    # no limit cycle on the held-out rigs and the largest margin (pid-dp tracks better since the
+    # 2026-12-18 re-tune and should become the default): docs/simulation.md, benchmarks/robustness.py
     kind: ControllerKind = "backstepping"
     gains: dict[str, float] = Field(default_factory=dict)
 
