@@ -4,11 +4,18 @@ SQLite collapsed to ~1 req/s behind it)."""
 
 from __future__ import annotations
 
+import threading
+
 from sqlalchemy import event
 
 from server.config import get_settings
 from server.db import engine_for
 from tests.server.runs.lab import Lab
+
+# the app's background loops share the engine: the job dispatcher ("job-dispatcher", "job-<id>")
+# polls every 0.5 s and the lease reaper runs in asyncio's executor ("asyncio_<n>"); their
+# statements landing inside the request would make the count flaky
+_BACKGROUND_THREADS = ("job-", "asyncio_")
 
 
 def _statements_of_list(client) -> int:
@@ -16,7 +23,8 @@ def _statements_of_list(client) -> int:
     seen: list[str] = []
 
     def count(_conn, _cursor, statement, *_args) -> None:  # type: ignore[no-untyped-def]
-        seen.append(statement)
+        if not threading.current_thread().name.startswith(_BACKGROUND_THREADS):
+            seen.append(statement)
 
     event.listen(engine, "before_cursor_execute", count)
     try:
