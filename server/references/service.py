@@ -30,6 +30,7 @@ from roadlab_core.signal.sampled_displacement import (
 )
 from roadlab_core.signal.segmented import model_from_dict
 from roadlab_core.wire.reference_samples import ReferenceSamples
+from server.db import new_session
 from server.errors import BadInput, Conflict, NotFound, check_decoded
 from server.fatigue.compute import reference_result
 from server.fits import service as fits
@@ -425,8 +426,6 @@ def sample_npz_in_child(
     reference_id: int, rate_hz: float, start_s: float | None, end_s: float | None, max_samples: int
 ) -> bytes:
     """`sample_reference` encoded as npz, in a child process (server/jobs/child.py) on a read-only session."""
-    from server.db import new_session
-
     with new_session(read_only=True) as session:
         return sample_reference(
             session, reference_id, rate_hz=rate_hz, start_s=start_s, end_s=end_s, max_samples=max_samples
