@@ -21,7 +21,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-import pytest
 import scipy.io
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -30,7 +29,6 @@ CAP = 16 * 2**20  # the decoded-size cap these tests configure [bytes]
 # per parse step) for a file that is accepted
 GROWTH_LIMIT = 4 * CAP + 16 * 2**20
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="needs Linux /proc")
 
 _CHILD = r"""
 import json, sys

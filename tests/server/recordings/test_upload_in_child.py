@@ -4,14 +4,10 @@ naming the limit, nothing is stored, and the server goes on answering."""
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
 from tests.server.runs.lab import configure
-
-pytestmark = pytest.mark.skipif(not os.path.exists("/proc/self/fd"), reason="parses in a child on Linux")
 
 
 @pytest.fixture
