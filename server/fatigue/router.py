@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Depends, Query
 from fastapi.concurrency import run_in_threadpool
 
 from server.auth.deps import EngineerDep, ViewerDep
@@ -48,22 +48,28 @@ def _settings(
     )
 
 
-@router.get("/recordings/{recording_id}/damage")
-async def recording_damage(
-    recording_id: DbId,
-    session: SessionDep,
+def _stored_classes_settings(
     method: Literal["astm", "four-point"] = "astm",
     residue: Literal["half", "repeated", "full", "none"] = "half",
-    k: Annotated[list[float] | None, Query()] = None,
-    hysteresis: Annotated[float | None, Query(ge=0)] = None,
-    class_count: Annotated[int | None, Query(ge=2, le=1024)] = None,
+    k: Annotated[list[float] | None, Query(description="Basquin slopes (repeat), default 3, 5, 8")] = None,
     matrix_bins: Annotated[int, Query(ge=2, le=64)] = 16,
+) -> DamageSettings:
+    """A reference's or run's query: no hysteresis or class settings (their defaults apply)."""
+    return _settings(method, residue, k, None, None, matrix_bins)
+
+
+RecordingSettingsDep = Annotated[DamageSettings, Depends(_settings)]
+StoredClassesSettingsDep = Annotated[DamageSettings, Depends(_stored_classes_settings)]
+
+
+@router.get("/recordings/{recording_id}/damage")
+async def recording_damage(
+    recording_id: DbId, session: SessionDep, settings: RecordingSettingsDep
 ) -> dict[str, Any]:
     """Rainflow count and pseudo-damage (sum n S^k over ranges, SI, C = 1) of every channel.
 
     The stored result (POST stores it) if there is one for these settings, else computed now (`stored`: false)."""
-    s = _settings(method, residue, k, hysteresis, class_count, matrix_bins)
-    return await _damage(session, "recording", recording_id, s, False)
+    return await _damage(session, "recording", recording_id, settings, False)
 
 
 @router.post("/recordings/{recording_id}/damage", dependencies=[EngineerDep])
@@ -76,16 +82,10 @@ async def store_recording_damage(
 
 @router.get("/references/{reference_id}/damage")
 async def reference_damage(
-    reference_id: DbId,
-    session: SessionDep,
-    method: Literal["astm", "four-point"] = "astm",
-    residue: Literal["half", "repeated", "full", "none"] = "half",
-    k: Annotated[list[float] | None, Query()] = None,
-    matrix_bins: Annotated[int, Query(ge=2, le=64)] = 16,
+    reference_id: DbId, session: SessionDep, settings: StoredClassesSettingsDep
 ) -> dict[str, Any]:
     """Damage of what the rig is asked to do, per actuator, and the damage kept of the road (stored)."""
-    s = _settings(method, residue, k, None, None, matrix_bins)
-    return await _damage(session, "reference", reference_id, s, False)
+    return await _damage(session, "reference", reference_id, settings, False)
 
 
 @router.post("/references/{reference_id}/damage", dependencies=[EngineerDep])
@@ -97,17 +97,9 @@ async def store_reference_damage(
 
 
 @router.get("/runs/{run_id}/damage")
-async def run_damage(
-    run_id: DbId,
-    session: SessionDep,
-    method: Literal["astm", "four-point"] = "astm",
-    residue: Literal["half", "repeated", "full", "none"] = "half",
-    k: Annotated[list[float] | None, Query()] = None,
-    matrix_bins: Annotated[int, Query(ge=2, le=64)] = 16,
-) -> dict[str, Any]:
+async def run_damage(run_id: DbId, session: SessionDep, settings: StoredClassesSettingsDep) -> dict[str, Any]:
     """Damage of what the rig did (measured piston motion) against the commanded reference (stored)."""
-    s = _settings(method, residue, k, None, None, matrix_bins)
-    return await _damage(session, "run", run_id, s, False)
+    return await _damage(session, "run", run_id, settings, False)
 
 
 @router.post("/runs/{run_id}/damage", dependencies=[EngineerDep])
