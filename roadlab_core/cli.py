@@ -57,12 +57,15 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The `roadlab` parser; with `command`, only that sub-command's options are added (only its module
+    is imported: `roadlab token create` does not load SciPy for `roadlab fit`'s options)."""
     parser = _Parser(prog="roadlab", description="RoadLab: road recordings to rig runs. All quantities SI.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        importlib.import_module(module_name).add_arguments(p)
+        if command is None or name == command:
+            importlib.import_module(module_name).add_arguments(p)
         p.set_defaults(_module=module_name)
     return parser
 
@@ -97,7 +100,10 @@ def _exit_with_parent() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     _exit_with_parent()
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    # the top-level parser has no option taking a value: its first argument names the command
+    command = argv[0] if argv and argv[0] in COMMANDS else None
+    args = build_parser(command).parse_args(argv)
     module = importlib.import_module(args._module)
     try:
         return int(module.run(args) or 0)

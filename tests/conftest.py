@@ -58,6 +58,56 @@ def _require_postgres(reason: str | None) -> None:
         pytest.skip(reason)  # only outside CI: .ci/run sets ROADLAB_REQUIRE_POSTGRES=1
 
 
+# `./scripts/test` runs the suite in two parts: the parallel-safe majority in two pytest-xdist
+# processes, then the timing-sensitive tests alone (`--part`). Timing-sensitive: real processes and
+# real-time loops (1 kHz workers, the rig emulator, a browser), and leases, heartbeats and watchdogs
+# measured on the wall clock, which a second busy process on a 2-core machine can push past their
+# deadlines. Whole directories by path (SERIAL_DIRS), single modules or tests by `@pytest.mark.serial`.
+SERIAL_DIRS = ("tests/e2e/",)  # every test here starts `roadlab serve` / `roadlab worker` / Chromium
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--part",
+        choices=("all", "parallel", "serial"),
+        default="all",
+        help="run only the timing-sensitive tests (serial: marked serial or in tests/e2e) or only the others "
+        "(parallel); ./scripts/test runs both",
+    )
+
+
+def is_serial(item: pytest.Item) -> bool:
+    return item.get_closest_marker("serial") is not None or item.nodeid.startswith(SERIAL_DIRS)
+
+
+def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
+    """The serial part does not import test modules that cannot hold a serial test (collecting the API
+    fuzzer alone builds a test per operation): outside SERIAL_DIRS, a module without the marker."""
+    if config.getoption("--part") != "serial" or collection_path.suffix != ".py":
+        return None
+    if not collection_path.name.startswith("test_"):
+        return None
+    try:
+        rel = collection_path.resolve().relative_to(REPO_ROOT).as_posix()
+    except ValueError:  # a test file outside the repository: collect it
+        return None
+    if rel.startswith(SERIAL_DIRS) or "pytest.mark.serial" in collection_path.read_text(encoding="utf-8"):
+        return None
+    return True
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    part = config.getoption("--part")
+    if part == "all":
+        return
+    keep = [item for item in items if is_serial(item) == (part == "serial")]
+    dropped = [item for item in items if is_serial(item) != (part == "serial")]
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = keep
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     assert SHARED_DATA.is_dir(), f"test data expected at {SHARED_DATA}"

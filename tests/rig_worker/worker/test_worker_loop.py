@@ -19,6 +19,10 @@ from tests.auth_support import mint_token
 from tests.e2e.harness import reference_csv
 from tests.rig_worker.rigs import OLD_DEFAULT
 
+# the worker heartbeats, fades out and retries on the wall clock (leases, grace periods, a live view
+# thread): alone, not beside a second busy test process (tests/conftest.py, `--part`)
+pytestmark = pytest.mark.serial
+
 
 def _setup(client, rig_name: str, duration_s: float = 2.0, **rig_fields):
     # the double-rod rig the default (adaptive) preset was tuned for; on the differential default it

@@ -71,6 +71,7 @@ def test_a_failing_job_answers_the_synchronous_error_and_records_it(client) -> N
     assert client.get("/api/jobs/999999").status_code == 404
 
 
+@pytest.mark.serial  # a job process killed within seconds
 def test_cancel_kills_a_running_fit_and_stores_nothing(client) -> None:
     rec = upload_recording(client)
     job = client.post(f"/api/recordings/{rec}/fits?async=true", json=SLOW_FIT).json()
@@ -96,6 +97,7 @@ def test_cancel_of_a_finished_job_is_409(client) -> None:
     assert client.post(f"{job['url']}/cancel").status_code == 409
 
 
+@pytest.mark.serial  # a job process killed within seconds
 def test_a_job_past_its_time_limit_is_killed_with_a_clear_422(client, monkeypatch) -> None:
     from server.config import get_settings
 

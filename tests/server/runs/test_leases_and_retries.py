@@ -33,6 +33,7 @@ def short_lease(monkeypatch: pytest.MonkeyPatch) -> None:
     )
 
 
+@pytest.mark.serial  # leases and heartbeats on the wall clock
 def test_background_reaper_interrupts_and_retries_sim_run(short_lease, client) -> None:
     lab = Lab(client)
     rig = lab.rig()
@@ -105,6 +106,7 @@ def test_udp_runs_are_never_retried(client) -> None:
     assert reap_at(utcnow() + timedelta(seconds=120)) == []  # reaping is once only
 
 
+@pytest.mark.serial  # leases and heartbeats on the wall clock
 def test_heartbeats_keep_the_lease(client, monkeypatch) -> None:
     configure(monkeypatch, lease_seconds=1.5, reaper_interval_s=0.05)
     lab = Lab(client)

@@ -177,6 +177,7 @@ def short_lease(monkeypatch: pytest.MonkeyPatch) -> None:
     configure(monkeypatch, lease_seconds=0.4, reaper_interval_s=0.05, retry_backoff_s=0.01)
 
 
+@pytest.mark.serial  # a lease of seconds on the wall clock
 def test_late_result_after_expiry_is_rejected_and_nothing_written(short_lease, client) -> None:
     lab = Lab(client)
     rig = lab.rig()
@@ -264,6 +265,7 @@ def two_second_lease(monkeypatch: pytest.MonkeyPatch) -> None:
     configure(monkeypatch, lease_seconds=2.0, reaper_interval_s=0.05, retry_backoff_s=0.01)
 
 
+@pytest.mark.serial  # a lease of seconds on the wall clock
 def test_repeat_of_a_stored_upload_after_the_lease_passed_is_confirmed(two_second_lease, client) -> None:
     """Issue 15: a worker whose upload timed out retries; if the first attempt was stored, the repeat
     (same lease token, same content) is confirmed as `duplicate` even once the lease has passed, and

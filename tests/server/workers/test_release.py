@@ -137,6 +137,7 @@ def short_lease(monkeypatch: pytest.MonkeyPatch) -> None:
     configure(monkeypatch, lease_seconds=0.3, reaper_interval_s=0.05, retry_backoff_s=0.01)
 
 
+@pytest.mark.serial  # a 0.3 s lease on the wall clock
 def test_release_after_the_lease_expired_is_409(short_lease, client) -> None:
     lab = Lab(client)
     rig = lab.rig()
