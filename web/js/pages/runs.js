@@ -94,7 +94,7 @@ function downloadLink(href, text) {
   return el("span", {class: "action"}, a, box);
 }
 
-async function reportParts(id) {
+async function reportParts(id, run) {
   const rep = await api.get(`/runs/${id}/report`);
   const parts = [];
   const acts = rep.actuators || {};
@@ -137,8 +137,13 @@ async function reportParts(id) {
   }
   const pe = rep.parameter_estimates;
   if (pe && pe.names && pe.names.length) {
-    const plots = Object.keys(pe.estimates || {}).map(name => linePlot({title: `${name}: adaptive parameter estimates (estimate / nominal)`, x: pe.t_s,
-      series: pe.names.map(n => ({label: n, y: pe.estimates[name][n]})), xLabel: "t [s]", yLabel: "θ / θ nominal [-]", height: 200, widen: true}));
+    // a fixed-gain law (pid, backstepping) leaves every estimate at its nominal value: say so instead of flat lines
+    const adapts = Object.values(pe.estimates || {}).some(byName =>
+      Object.values(byName).some(ys => ys.some(y => y !== null && Math.abs(y - ys[0]) > 1e-9)));
+    const plots = adapts
+      ? Object.keys(pe.estimates || {}).map(name => linePlot({title: `${name}: adaptive parameter estimates (estimate / nominal)`, x: pe.t_s,
+        series: pe.names.map(n => ({label: n, y: pe.estimates[name][n]})), xLabel: "t [s]", yLabel: "θ / θ nominal [-]", height: 200, widen: true}))
+      : [el("p", {class: "muted"}, `This controller (${run.controller.kind}) does not adapt: its parameter estimates stay at their nominal values.`)];
     parts.push(section("Parameter estimates", ...plots));
   }
   return parts;
@@ -178,7 +183,7 @@ export async function showRun(view, id) {
     ["server", t => t.server_version], ["worker", t => t.worker_software_version || "–"],
     ["started", () => when(run.timestamps.started_at)], ["finished", () => when(run.timestamps.finished_at)]])));
   const parts = [...head];
-  if (run.has_result) parts.push(...await reportParts(id));
+  if (run.has_result) parts.push(...await reportParts(id, run));
   parts.push(trace);
   view.replaceChildren(...parts);
 }
