@@ -301,9 +301,11 @@ class LiveView:
                 uplot.Series(label="x [mm]", stroke="#0b57d0", width=1.25),
             ),
             scales=_X_SCALES[0],
-            axes=({"label": "t [s]"}, {"label": "x [mm]"}),  # about mid-stroke
+            # about mid-stroke; ticks 16 px apart and a taller plot: at uPlot's default spacing a few mm of
+            # road showed a single "0" tick, so the amplitude could not be read off the view
+            axes=({"label": "t [s]"}, {"label": "x [mm]", "space": 16, "size": 44}),
             title=f"{name} actuator position",
-            aspect=2.0,
+            aspect=1.5,
         )
 
     def _reset_plots(self) -> None:
