@@ -17,10 +17,9 @@ Steps (as MTS RPC / Siemens TWR do):
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,7 +30,7 @@ from rig_worker.controllers.spec import ControllerSpec
 from rig_worker.plant.params import PlantParams
 from rig_worker.safety.preflight import Envelope, check_reference
 from rig_worker.sim.design import datasheet_for
-from rig_worker.sim.session import RESPONSE_NAMES, SimulatedRigSession
+from rig_worker.sim.session import SimulatedRigSession
 from roadlab_core.errors import InvalidInput, RoadLabError
 from roadlab_core.iteration import (
     DriveLimits,
@@ -39,11 +38,22 @@ from roadlab_core.iteration import (
     InverseModel,
     IterationResult,
     IterationStep,
-    StopRules,
-    estimate_frf,
     iterate,
     merge_frf,
-    regularised_inverse,
+)
+from roadlab_core.iteration.plan import (
+    DEFAULT_CHANNELS,
+    DRIVE_BANDWIDTH_HZ,
+    LIMIT_USE,
+    IterationSettings,
+    drive_limits,
+    frf_dict,
+    identification_noise,
+    inverse_of,
+    noise_frf,
+    pair_frf,
+    probe_noise,
+    test_level_rms,
 )
 from roadlab_core.loop_rate import LOOP_RATE_HZ
 from roadlab_core.signal.envelope import RigEnvelope
@@ -52,55 +62,9 @@ from roadlab_core.signal.sampled_displacement import SampledDisplacement
 from roadlab_core.wire.reference_samples import ReferenceSamples
 from roadlab_core.wire.run_recording import RunRecording
 
-DEFAULT_CHANNELS = ("axle_front_acc", "axle_rear_acc")
-LIMIT_USE = 0.9  # drives may use this share of the envelope's stroke, velocity and acceleration [1]
-
 
 class RunRefused(RoadLabError):
     """A drive the rig would not play (reference shaping or pre-flight refused it) or a run that tripped."""
-
-
-@dataclass(frozen=True)
-class IterationSettings:
-    """Tunables of one drive iteration (units in the names; see the module docstring)."""
-
-    channels: tuple[str, ...] = DEFAULT_CHANNELS
-    band_hz: tuple[float, float] = (0.5, 30.0)  # corrected band
-    noise_band_hz: tuple[float, float] = (0.3, 40.0)  # identification noise
-    identification_s: float = 60.0
-    probe_level: float = 0.2  # probe noise at this share of the rig's limits [1]
-    segment_s: float = 2.0  # Welch segments of the FRF [s]
-    method: str = "tikhonov"
-    regularisation: float = 0.05
-    min_coherence: float = 0.5
-    alpha: float = 0.8
-    first_level: float = 0.5
-    refine: bool = True  # re-estimate the FRF with each iteration's pair
-    fade_s: float = 1.0
-    stop: StopRules = field(default_factory=lambda: StopRules(rms_error=0.05, damage_tolerance=0.1))
-    seed: int = 1
-
-    def __post_init__(self) -> None:
-        unknown = [c for c in self.channels if c not in RESPONSE_NAMES]
-        if unknown or not self.channels:
-            raise InvalidInput(
-                f"response channel(s) {', '.join(unknown) or '(none)'}: the simulated rig records {', '.join(RESPONSE_NAMES)}"
-            )
-        if len(set(self.channels)) != len(self.channels):
-            raise InvalidInput("response channels must be distinct")
-        if not (5.0 <= self.identification_s <= 3600.0):
-            raise InvalidInput(f"identification_s must be 5..3600 s, got {self.identification_s!r}")
-        for name in ("alpha", "first_level", "probe_level"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0 < v <= 1):
-                raise InvalidInput(f"{name} must be in (0, 1], got {v!r}")
-        lo, hi = self.band_hz
-        nlo, nhi = self.noise_band_hz
-        if not (0 < nlo <= lo < hi <= nhi < LOOP_RATE_HZ / 2):
-            raise InvalidInput(
-                f"bands must satisfy 0 < noise low <= low < high <= noise high < {LOOP_RATE_HZ / 2:g} Hz, "
-                f"got band {self.band_hz!r}, noise band {self.noise_band_hz!r}"
-            )
 
 
 @dataclass(frozen=True)
@@ -132,7 +96,7 @@ class SimulatedRig:
         fade_s: float = 1.0,
         seed: int = 1,
         datasheet: RigDatasheet | None = None,
-        bandwidth_hz: float = 60.0,
+        bandwidth_hz: float = DRIVE_BANDWIDTH_HZ,
     ) -> None:
         if not plant.with_bike:
             raise InvalidInput("drive iteration needs the bike's responses: the rig has with_bike=false")
@@ -154,12 +118,7 @@ class SimulatedRig:
         )
 
     def limits(self, share: float = LIMIT_USE) -> DriveLimits:
-        e = self.envelope
-        return DriveLimits(
-            max_abs=share * e.excursion_available_m,
-            max_velocity=share * e.max_velocity_m_s,
-            max_acceleration=share * e.max_acceleration_m_s2,
-        )
+        return drive_limits(self.envelope, share)
 
     def reference_for(self, drive: NDArray[np.float64]) -> ReferenceSamples:
         """The rig-safe reference of a drive, or RunRefused with the shaping's or pre-flight's reason."""
@@ -211,34 +170,6 @@ class SimulatedRig:
         return run
 
 
-def band_limited_noise(
-    n: int, rate_hz: float, band_hz: tuple[float, float], rms: Sequence[float], seed: int
-) -> NDArray[np.float64]:
-    """(n, len(rms)) independent Gaussian noise, brick-wall band-limited in the frequency domain, given rms each."""
-    rng = np.random.default_rng(seed)
-    f = np.fft.rfftfreq(n, 1.0 / rate_hz)
-    keep = (f >= band_hz[0]) & (f <= band_hz[1])
-    out = np.empty((n, len(rms)))
-    for i, level in enumerate(rms):
-        spec = np.fft.rfft(rng.standard_normal(n))
-        spec[~keep] = 0.0
-        x = np.fft.irfft(spec, n=n)
-        out[:, i] = x * (level / np.sqrt(np.mean(x * x)))
-    return out
-
-
-def _fit_to_limits(drive: NDArray[np.float64], limits: DriveLimits, rate_hz: float) -> NDArray[np.float64]:
-    """Scale a drive down (one factor) until it is inside the limits."""
-    v = np.gradient(drive, 1.0 / rate_hz, axis=0)
-    a = np.gradient(v, 1.0 / rate_hz, axis=0)
-    factors = [1.0]
-    for peak, lim in ((np.max(np.abs(drive)), limits.max_abs), (np.max(np.abs(v)), limits.max_velocity),
-                      (np.max(np.abs(a)), limits.max_acceleration)):  # fmt: skip
-        if lim is not None and peak > 0:
-            factors.append(lim / peak)
-    return drive * min(factors)
-
-
 @dataclass(frozen=True)
 class DriveIteration:
     """The outcome: the FRF used, the iterations and the runs played."""
@@ -276,20 +207,6 @@ class DriveIteration:
         }
 
 
-def frf_dict(frf: FrfEstimate, band_hz: tuple[float, float]) -> dict[str, Any]:
-    """The FRF on its lines up to 1.5 x the band's top, for plots: magnitude [response unit per m],
-    phase [deg] per (response, drive) pair, coherence per response."""
-    sel = (frf.frequency_hz > 0) & (frf.frequency_hz <= 1.5 * band_hz[1])
-    h = frf.h[sel]
-    return {
-        "frequency_hz": frf.frequency_hz[sel].tolist(),
-        "magnitude": np.abs(h).transpose(1, 2, 0).tolist(),  # [response][drive][line]
-        "phase_deg": np.degrees(np.angle(h)).transpose(1, 2, 0).tolist(),
-        "coherence": frf.coherence[sel].T.tolist(),  # [response][line]
-        "drives": ["front", "rear"],
-    }
-
-
 def run_drive_iteration(
     rig: SimulatedRig,
     target: NDArray[np.float64],
@@ -306,29 +223,17 @@ def run_drive_iteration(
         raise InvalidInput(f"target must be a finite (N, {len(rig.channels)}) array, got shape {r.shape}")
     t0 = time.perf_counter()
     rate = LOOP_RATE_HZ
-    limits = rig.limits()
-    n_id = int(round(s.identification_s * rate))
+    limits = rig.limits(s.limit_share)
 
-    def identify(rms: Sequence[float], seed: int, label: str) -> FrfEstimate:
-        noise = _fit_to_limits(band_limited_noise(n_id, rate, s.noise_band_hz, rms, seed), limits, rate)
-        run = rig.play(noise, label)
-        # the fades are not stationary: leave them out of the averages
-        k = int(round((s.fade_s + 0.5) * rate))
-        return estimate_frf(noise[k:-k], run.response[k:-k], rate, segment_s=s.segment_s)
-
-    def inverse_of(frf: FrfEstimate) -> InverseModel:
-        return regularised_inverse(
-            frf, s.band_hz, method=s.method, regularisation=s.regularisation, min_coherence=s.min_coherence
-        )
+    def identify(noise: NDArray[np.float64], label: str) -> FrfEstimate:
+        return noise_frf(s, noise, rig.play(noise, label).response, rate)
 
     # probe at a low level, then the identification at test level (the rms the target needs)
-    probe_rms = s.probe_level * (limits.max_abs or 0.01) / 3.0
-    probe = identify([probe_rms, probe_rms], s.seed, "identification probe")
-    predicted = inverse_of(probe).apply(r, rate)
-    test_rms = tuple(float(max(np.sqrt(np.mean(predicted[:, i] ** 2)), 1e-5)) for i in range(2))
-    frf = identify(test_rms, s.seed + 1, "identification")
+    probe = identify(probe_noise(s, limits, rate), "identification probe")
+    test_rms = test_level_rms(s, probe, r, rate)
+    frf = identify(identification_noise(s, test_rms, s.seed + 1, limits, rate), "identification")
     pairs = [frf]
-    inverse = inverse_of(frf)
+    inverse = inverse_of(s, frf)
 
     def play(drive: NDArray[np.float64]) -> NDArray[np.float64]:
         return rig.play(drive, f"iteration {len(rig.runs) - 2}").response
@@ -336,9 +241,8 @@ def run_drive_iteration(
     def refine(
         drive: NDArray[np.float64], response: NDArray[np.float64], _current: InverseModel
     ) -> InverseModel:
-        k = int(round(s.fade_s * rate))
-        pairs.append(estimate_frf(drive[k:-k], response[k:-k], rate, segment_s=s.segment_s))
-        return inverse_of(merge_frf(pairs))
+        pairs.append(pair_frf(s, drive, response, rate))
+        return inverse_of(s, merge_frf(pairs))
 
     result = iterate(
         play,
@@ -357,7 +261,7 @@ def run_drive_iteration(
     final = merge_frf(pairs)
     return DriveIteration(
         frf=final,
-        inverse=inverse_of(final),
+        inverse=inverse_of(s, final),
         result=result,
         identification_runs=2,
         runs=len(rig.runs),

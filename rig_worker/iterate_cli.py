@@ -34,7 +34,6 @@ UNITS: dict[str, tuple[str, float]] = {  # accepted unit -> (SI unit, factor to 
     "rad/s2": ("rad/s^2", 1.0),
 }
 TIME_COLUMNS = ("t", "t_s", "time", "time_s")
-MAX_TARGET_S = 600.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -108,7 +107,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def read_target(data: bytes, channels: tuple[str, ...]) -> tuple[np.ndarray, dict[str, str]]:
     """The target (N, p) at the loop rate in SI, and each channel's SI unit; CliError with the reason otherwise."""
     # imported when the command runs: roadlab_core.cli imports every command module to build its parser
-    from rig_worker.sim.session import RESPONSE_NAMES, RESPONSE_UNITS
+    from roadlab_core.errors import InvalidInput
+    from roadlab_core.iteration.plan import resample_target
+    from roadlab_core.rig_description import RESPONSE_NAMES, RESPONSE_UNITS
 
     try:
         text = data.decode("utf-8-sig")
@@ -149,24 +150,10 @@ def read_target(data: bytes, channels: tuple[str, ...]) -> tuple[np.ndarray, dic
             values[r - 2] = [float(row[c]) for c in (t_col, *cols)]
         except (ValueError, IndexError):
             raise CliError(f"target CSV: row {r} is not numeric in the time and target columns") from None
-    if not np.all(np.isfinite(values)):
-        raise CliError("target CSV: values must be finite")
-    t = values[:, 0]
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        raise CliError(f"target CSV: time must be strictly increasing (row {int(np.argmax(dt <= 0)) + 3})")
-    if dt.max() > 1.5 * np.median(dt):
-        raise CliError(f"target CSV: samples are not uniform (a gap of {dt.max():.4g} s); resample it first")
-    span = t[-1] - t[0]
-    if not (10.0 <= span <= MAX_TARGET_S):
-        raise CliError(f"target CSV: {span:.3g} s long; drive iteration takes 10..{MAX_TARGET_S:.0f} s")
-    rate = 1.0 / float(np.median(dt))
-    if rate < 100.0:
-        raise CliError(f"target CSV: sampled at {rate:.3g} Hz; the rig's band needs >= 100 Hz")
-    grid = np.arange(int(math.floor(span * LOOP_RATE_HZ)) + 1) / LOOP_RATE_HZ
-    target = np.stack(
-        [np.interp(grid, t - t[0], values[:, 1 + j]) * factors[j] for j in range(len(cols))], axis=1
-    )
+    try:
+        target = resample_target([(values[:, 0], values[:, 1 + j] * factors[j]) for j in range(len(cols))])
+    except InvalidInput as exc:
+        raise CliError(f"target CSV: {exc.detail}") from None
     return target, si
 
 

@@ -79,6 +79,12 @@ def _bool(default: bool, doc: str, source: str) -> PlantParameter:
     return PlantParameter("bool", "", 0.0, 1.0, bool(default), doc, source)
 
 
+# response channels of the simulated rig (the bike's accelerometers, computed from the plant),
+# in the loop's order: axles = unsprung masses, body = sprung mass at its centre of gravity
+# (vertical) and its pitch. Defined here so the server checks a drive-iteration target against them.
+RESPONSE_NAMES = ("axle_front_acc", "axle_rear_acc", "body_acc", "body_pitch_acc")
+RESPONSE_UNITS = ("m/s^2", "m/s^2", "m/s^2", "rad/s^2")
+
 MAX_DELAY_TICKS = 8  # longest I/O delay the simulated loop keeps [ticks]
 PUMP_FLOW_M3_S = 6.0e-4  # default pump flow limit, 36 l/min [m^3/s]: see the pump_flow_m3_s entry
 

@@ -29,6 +29,8 @@ from server.errors import install_error_handlers
 from server.fatigue import router as fatigue_router
 from server.fits import router as fits_router
 from server.fits import service as fits_service
+from server.iterations import router as iterations_router
+from server.iterations import service as iterations_service
 from server.jobs import router as jobs_router
 from server.jobs.runner import hold_runner, stop_runner
 from server.recordings import router as recordings_router
@@ -53,6 +55,7 @@ ROUTERS = (
     reports_router.router,
     workers_router.router,
     fatigue_router.router,
+    iterations_router.router,
     jobs_router.router,
 )
 
@@ -112,8 +115,9 @@ def _install_docs(app: FastAPI) -> None:
 def install_domain_hooks() -> None:
     """Lower domains hear from higher ones through hooks, so no import runs back up:
     runs tell campaigns of a terminal run; recordings tell fits of a corrected unit; rigs get
-    their utilisation from workers (and runs)."""
+    their utilisation from workers (and runs); runs tell drive iterations of a finished run."""
     scheduler.install()
+    iterations_service.install()
     fits_service.install()
     workers_service.install()
 

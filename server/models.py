@@ -5,6 +5,7 @@ from server.auth import models as auth
 from server.campaigns import models as campaigns
 from server.fatigue import models as fatigue
 from server.fits import models as fits
+from server.iterations import models as iterations
 from server.jobs import models as jobs
 from server.recordings import models as recordings
 from server.references import models as references
@@ -18,6 +19,7 @@ __all__ = [
     "campaigns",
     "fatigue",
     "fits",
+    "iterations",
     "jobs",
     "recordings",
     "references",

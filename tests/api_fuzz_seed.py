@@ -3,8 +3,8 @@
 One `seed(client)` call uploads a small generated CSV recording, fits it, builds a reference from
 the fit, registers a simulated rig (POST /api/workers/register), queues runs on it, executes one to
 completion (claim, start, result upload) so its report exists, leaves one claimed with a live lease,
-and schedules a campaign. The ids are returned in a frozen `Seeds`. `seed(client, index, data)` makes only
-the rig-side objects (rig, worker, runs, campaign) on the recording, fit and reference of an earlier
+schedules a campaign and starts a drive iteration. The ids are returned in a frozen `Seeds`. `seed(client, index, data)` makes only
+the rig-side objects (rig, worker, runs, campaign, drive iteration) on the recording, fit and reference of an earlier
 `seed_data`: what an operation needs that consumes runs or campaigns but never touches the
 recordings, fits or references (an upload, a fit and a reference job less per such operation).
 """
@@ -34,6 +34,7 @@ class Seeds:
     queued_run_id: int
     campaign_id: int
     rig_name: str  # the worker protocol's calls carry a worker token bound to it
+    iteration_id: int  # a drive iteration on the rig (its first step queues a probe run)
 
     def ids_for(self, parameter: str) -> tuple[Any, ...]:
         """Existing values for a path parameter (empty when the name is not one we seed)."""
@@ -46,6 +47,7 @@ class Seeds:
             "worker_id": (self.worker_id,),
             "run_id": (self.completed_run_id, self.leased_run_id, self.queued_run_id),
             "campaign_id": (self.campaign_id,),
+            "iteration_id": (self.iteration_id,),
         }.get(parameter, ())
 
     @property
@@ -121,6 +123,17 @@ def seed(client: Any, index: int, data: DataSeeds | None = None) -> Seeds:
         },
     )
     assert r.status_code == 201, r.text
+    campaign_id = int(r.json()["id"])
+    r = client.post(
+        "/api/iterations",
+        json={
+            "recording_id": data.recording_id,
+            "rig_id": rig_id,
+            "channels": {"axle_front_acc": "az_front"},
+            "settings": {"identification_s": 10, "max_iterations": 0},
+        },
+    )
+    assert r.status_code == 201, r.text
     return Seeds(
         recording_id=data.recording_id,
         channel_names=data.channel_names,
@@ -132,6 +145,7 @@ def seed(client: Any, index: int, data: DataSeeds | None = None) -> Seeds:
         leased_run_id=int(leased["id"]),
         lease_token=str(lease["lease_token"]),
         queued_run_id=int(queued["id"]),
-        campaign_id=int(r.json()["id"]),
+        campaign_id=campaign_id,
         rig_name=rig_name,
+        iteration_id=int(r.json()["id"]),
     )

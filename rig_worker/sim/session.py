@@ -42,6 +42,7 @@ from rig_worker.sim.kernel import (
     STATUS_UNSTABLE,
     _closed_loop_kernel,
 )
+from roadlab_core.rig_description import RESPONSE_NAMES, RESPONSE_UNITS
 from roadlab_core.wire.run_recording import RunRecording
 
 DEFAULT_SUBSTEPS = 4  # RK4 sub-steps per 1 ms tick (100 us ... 250 us: see docs/simulation.md)
@@ -49,10 +50,7 @@ DEFAULT_MARGIN_M = 2.5e-3  # software position limits this far inside the stroke
 DEFAULT_FOLLOWING_ERROR_M = 0.02
 DEFAULT_PRESSURE_MAX_PA = 240e5
 
-# response channels of the simulated rig (the bike's accelerometers), in RESP_STATES order:
-# axles = unsprung masses, body = sprung mass at its centre of gravity (vertical) and its pitch
-RESPONSE_NAMES = ("axle_front_acc", "axle_rear_acc", "body_acc", "body_pitch_acc")
-RESPONSE_UNITS = ("m/s^2", "m/s^2", "m/s^2", "rad/s^2")
+# RESPONSE_NAMES / RESPONSE_UNITS (roadlab_core.rig_description): in RESP_STATES order
 
 
 class ReferenceLike(Protocol):

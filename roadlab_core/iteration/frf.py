@@ -233,3 +233,16 @@ def merge_frf(estimates: list[FrfEstimate]) -> FrfEstimate:
     gyx = sum(wi * e.gyx for wi, e in zip(w, estimates, strict=True))
     gyy = sum(wi * e.gyy for wi, e in zip(w, estimates, strict=True))
     return _from_spectra(first.frequency_hz, gxx, gyx, gyy, n, first.segment_length, first.rate_hz)  # type: ignore[arg-type]
+
+
+def frf_from_spectra(
+    frequency_hz: NDArray[np.float64],
+    gxx: NDArray[np.complex128],
+    gyx: NDArray[np.complex128],
+    gyy: NDArray[np.float64],
+    n_averages: int,
+    segment_length: int,
+    rate_hz: float,
+) -> FrfEstimate:
+    """The estimate of stored spectral matrices (e.g. an FRF kept between runs): H1 and coherence from them."""
+    return _from_spectra(frequency_hz, gxx, gyx, gyy, n_averages, segment_length, rate_hz)

@@ -207,6 +207,52 @@ class IterationResult:
         return self.steps[self.best_index]
 
 
+def score_response(
+    target: NDArray[np.float64],
+    response: NDArray[np.float64],
+    rate_hz: float,
+    names: Sequence[str],
+    *,
+    bands_hz: Sequence[tuple[float, float]] = DEFAULT_BANDS_HZ,
+    damage_slopes: Sequence[float] = DEFAULT_DAMAGE_SLOPES,
+    score_band_hz: tuple[float, float] | None = None,
+) -> list[ChannelScores]:
+    """Every score of every channel of one response (N, p) against the target (N, p)."""
+    return [
+        score_channel(
+            names[c],
+            target[:, c],
+            response[:, c],
+            rate_hz,
+            bands_hz=bands_hz,
+            slopes=damage_slopes,
+            band_hz=score_band_hz,
+        )
+        for c in range(target.shape[1])
+    ]
+
+
+def stop_reason(worst_errors: Sequence[float], last: Sequence[ChannelScores], rules: StopRules) -> str | None:
+    """Why the iteration stops after the drives whose worst-channel RMS errors are `worst_errors`
+    (index 0 = the first drive; `last` the scores of the latest), or None to play another update.
+
+    Every target met; or the worst channel has not improved on the best before it by
+    `min_improvement` for `patience` updates in a row; or `max_iterations` updates were played."""
+    if not rules.unmet(last):
+        return "every target met"
+    stalled = 0
+    for k in range(1, len(worst_errors)):
+        if worst_errors[k] > min(worst_errors[:k]) * (1.0 - rules.min_improvement):
+            stalled += 1
+        else:
+            stalled = 0
+    if stalled >= rules.patience:
+        return f"no improvement of the worst channel's RMS error by {rules.min_improvement:.0%} for {stalled} iterations"
+    if len(worst_errors) - 1 >= rules.max_iterations:
+        return f"reached the limit of {rules.max_iterations} iterations"
+    return None
+
+
 Play = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 Refine = Callable[[NDArray[np.float64], NDArray[np.float64], InverseModel], InverseModel]
 
@@ -267,29 +313,19 @@ def iterate(
 
     def run(index: int, step: DriveStep) -> IterationStep:
         y = np.asarray(play(step.drive), dtype=float).reshape(r.shape)
-        scores = [
-            score_channel(
-                labels[c],
-                r[:, c],
-                y[:, c],
-                rate_hz,
-                bands_hz=bands_hz,
-                slopes=damage_slopes,
-                band_hz=score_band_hz,
-            )
-            for c in range(p)
-        ]
+        scores = score_response(
+            r, y, rate_hz, labels, bands_hz=bands_hz, damage_slopes=damage_slopes, score_band_hz=score_band_hz
+        )
         done = IterationStep(index, step.drive, y, scores, step.gain, step.limited_by)
         if on_step is not None:
             on_step(done)
         return done
 
     steps = [run(0, step0)]
-    stalled = 0
-    reason = f"reached the limit of {rules.max_iterations} iterations"
     current = inverse
-    for k in range(1, rules.max_iterations + 1):
-        if not rules.unmet(steps[-1].scores):
+    while True:
+        reason = stop_reason([s.worst_rms_error for s in steps], steps[-1].scores, rules)
+        if reason is not None:
             break
         if refine is not None:
             current = refine(steps[-1].drive, steps[-1].response, current)
@@ -297,17 +333,7 @@ def iterate(
         step = drive_update(
             last.drive, r, last.response, current, rate_hz, alpha=alpha, limits=limits, periodic=periodic
         )
-        steps.append(run(k, step))
-        best_before = min(s.worst_rms_error for s in steps[:-1])
-        if steps[-1].worst_rms_error > best_before * (1.0 - rules.min_improvement):
-            stalled += 1
-            if stalled >= rules.patience:
-                reason = f"no improvement of the worst channel's RMS error by {rules.min_improvement:.0%} for {stalled} iterations"
-                break
-        else:
-            stalled = 0
+        steps.append(run(len(steps), step))
     unmet = rules.unmet(steps[-1].scores)
-    if not unmet:
-        reason = "every target met"
     best = int(np.argmin([s.worst_rms_error for s in steps]))
     return IterationResult(steps, reason, not unmet, best, unmet)

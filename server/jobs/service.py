@@ -105,6 +105,27 @@ def submit(
     return job
 
 
+def queue_in(session: Session, kind: str, params: dict[str, Any], *, created_by: str | None = None) -> Job:
+    """Queue a job inside the caller's transaction (flushed, not committed): it runs once that commits
+    (the dispatcher looks every POLL_S; `wake` after the commit is quicker). For work that follows a
+    change in the same transaction, e.g. the next step of a drive iteration after a run's result."""
+    job = Job(
+        kind=kind,
+        state="queued",
+        progress=0.0,
+        message="queued",
+        params=params,
+        input_path=None,
+        attempts=0,
+        cancel_requested=False,
+        created_by=created_by,
+        created_at=utcnow(),
+    )
+    session.add(job)
+    session.flush()
+    return job
+
+
 def get_job(session: Session, job_id: int) -> Job:
     job = session.get(Job, job_id)
     if job is None:

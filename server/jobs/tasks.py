@@ -15,9 +15,11 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
+import server.models  # noqa: F401  (every table on Base.metadata: a task may store rows of any domain, e.g. runs)
 from server.errors import BadInput
 from server.fits import service as fits_service
 from server.fits.schemas import FitCreate
+from server.iterations import steps as iteration_steps
 from server.recordings import service as recordings_service
 from server.recordings.schemas import RecordingCreate
 from server.references import service as references_service
@@ -113,6 +115,17 @@ def recording_resample(
     return TaskOutput(None, "/api/recordings/{id}", write=lambda s: prepared.store(s).id)
 
 
+def drive_iteration_step(
+    session: Session, params: dict[str, Any], input_path: Path | None, progress: Progress
+) -> TaskOutput:
+
+    run_id = params.get("run_id")
+    write = iteration_steps.compute(
+        session, int(params["iteration_id"]), None if run_id is None else int(run_id), progress
+    )
+    return TaskOutput(None, "/api/iterations/{id}", write=write)
+
+
 def _only_new(session: Session) -> Any:
     (row,) = list(session.new)
     return row
@@ -125,4 +138,5 @@ TASKS: dict[str, Callable[[Session, dict[str, Any], Path | None, Progress], Task
     "reference_preview": reference_preview,
     "recording_upload": recording_upload,
     "recording_resample": recording_resample,
+    iteration_steps.TASK_KIND: drive_iteration_step,
 }

@@ -79,6 +79,11 @@ def _envelope(session: Session, rig_id: int | None, overrides: EnvelopeOverrides
     return base.with_overrides(**overrides.model_dump(exclude_none=True))
 
 
+def envelope_of_rig(session: Session, rig_id: int) -> RigEnvelope:
+    """The reference envelope of a rig (its geometry and limits over the defaults); 404 for an unknown rig."""
+    return _envelope(session, rig_id, EnvelopeOverrides.model_validate({}))
+
+
 def _options(fields: ShapingFields) -> ShapingOptions:
     return ShapingOptions(
         scale=fields.scale,
@@ -307,10 +312,44 @@ def upload(
         raise BadInput(f"the CSV has {table.t_s.size} rows; at most {MAX_UPLOAD_SAMPLES} are accepted")
     if not (math.isfinite(bandwidth_hz) and bandwidth_hz > 0):
         raise BadInput(f"bandwidth_hz must be > 0, got {bandwidth_hz!r}")
+    row = _table_reference(
+        table, env, shaping, name=name or (filename or "uploaded reference"), bandwidth_hz=bandwidth_hz
+    )
+    row.source_filename = filename
+    return to_read(session, repository.add(session, row))
+
+
+def drive_reference(
+    session: Session,
+    t_s: np.ndarray,
+    x_m: np.ndarray,
+    *,
+    name: str,
+    rig_id: int,
+    fade_s: float,
+    bandwidth_hz: float,
+) -> RigReference:
+    """A reference of a drive (t (N,) [s], x (N, 2) [m] absolute actuator positions) made exactly as
+    an uploaded displacement table is (shaped with fades, refused when not rig-safe, never scaled),
+    not yet stored (the caller adds it): drive iterations play each drive through one."""
+    env = envelope_of_rig(session, rig_id)
+    try:
+        table = DisplacementTable(np.asarray(t_s, dtype=float), np.asarray(x_m, dtype=float))
+    except ValueError as exc:
+        raise BadInput(f"the drive is not a displacement table: {exc}") from None
+    return _table_reference(
+        table, env, ShapingFields.model_validate({"fade_s": fade_s}), name=name, bandwidth_hz=bandwidth_hz
+    )
+
+
+def _table_reference(
+    table: DisplacementTable, env: RigEnvelope, shaping: ShapingFields, *, name: str, bandwidth_hz: float
+) -> RigReference:
+    """The row of a displacement-table reference (shaped; its damage counted), not yet added."""
     f, r = table.sources(bandwidth_hz)
     shaped, options, npz = _shape(ActuatorSource(f), ActuatorSource(r), env, shaping)
     row = RigReference(
-        name=name or (filename or "uploaded reference"),
+        name=name,
         kind="upload",
         front_fit_id=None,
         rear_fit_id=None,
@@ -322,11 +361,10 @@ def upload(
         usage=_usage_dict(shaped),
         duration_s=shaped.duration_s,
         bandwidth_hz=float(bandwidth_hz) if npz is None else DEFAULT_BANDWIDTH_HZ,
-        source_filename=filename,
         samples_npz=_table_npz(table) if npz is None else npz,
     )
-    row.damage = _damage(row, shaped)  # (a job's process: uploads are shaped in jobs only)
-    return to_read(session, repository.add(session, row))
+    row.damage = _damage(row, shaped)  # (a job's process: tables are shaped in jobs only)
+    return row
 
 
 def _table_npz(table: DisplacementTable) -> bytes:

@@ -267,3 +267,10 @@ def run_seconds_of_rigs(session: Session, rig_ids: Sequence[int]) -> dict[int, f
         if started is not None and finished is not None:
             out[rig_id] = out.get(rig_id, 0.0) + (finished - started).total_seconds()
     return out
+
+
+def states_of(session: Session, run_ids: Sequence[int]) -> dict[int, str]:
+    if not run_ids:
+        return {}
+    rows = session.execute(select(Run.id, Run.state).where(Run.id.in_(list(run_ids)))).all()
+    return {int(run_id): str(state) for run_id, state in rows}

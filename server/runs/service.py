@@ -125,11 +125,32 @@ def create_run(session: Session, body: RunCreate, actor: Principal) -> Run:
     )
 
 
+def queue_run(
+    session: Session, *, rig_id: int, reference_id: int, controller: ControllerSpec, created_by: str | None
+) -> Run:
+    """A queued run of a stored reference on a rig with the rig's limits (for domains that queue runs
+    themselves, e.g. drive iterations); the same checks and traceability as `create_run`."""
+    return new_run(
+        session,
+        rig=get_rig(session, rig_id),
+        reference=load_reference(session, reference_id),
+        controller=controller,
+        overrides=RigLimitOverrides(),
+        priority=0,
+        created_by=created_by,
+    )
+
+
 def get_run(session: Session, run_id: int, *, for_update: bool = False) -> Run:
     run = repository.get_run(session, run_id, for_update=for_update)
     if run is None:
         raise NotFound(f"run {run_id} not found")
     return run
+
+
+def states_of(session: Session, run_ids: Sequence[int]) -> dict[int, str]:
+    """{run id: state} of the runs that exist among `run_ids` (one query)."""
+    return repository.states_of(session, run_ids)
 
 
 def has_result(session: Session, run_id: int) -> bool:

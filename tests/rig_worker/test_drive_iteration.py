@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from rig_worker.controllers.presets import preset
-from rig_worker.drive_iteration import IterationSettings, RunRefused, SimulatedRig, band_limited_noise
+from rig_worker.drive_iteration import IterationSettings, RunRefused, SimulatedRig
 from rig_worker.plant.params import PlantParams
 from roadlab_core.errors import InvalidInput
+from roadlab_core.iteration.plan import band_limited_noise
 from roadlab_core.signal.envelope import envelope_for_plant
 
 

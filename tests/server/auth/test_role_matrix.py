@@ -66,6 +66,8 @@ EXPECTED: dict[tuple[str, str], str] = {
     ("POST", "/api/campaigns/plan"): ENGINEER,
     ("PUT", "/api/campaigns/{campaign_id}/damage-target"): ENGINEER,
     ("POST", "/api/jobs/{job_id}/cancel"): ENGINEER,
+    ("POST", "/api/iterations"): ENGINEER,  # on a physical rig: operator (as runs)
+    ("POST", "/api/iterations/{iteration_id}/abort"): VIEWER,  # stopping is always allowed
 }
 RANK = {VIEWER: 1, ENGINEER: 2, OPERATOR: 3, ADMIN: 4}
 
@@ -104,7 +106,15 @@ def _path(template: str, seeds: Seeds, spare_token_id: int) -> str:
         "channel_name": seeds.channel_names[0],
         "run_id": str(seeds.leased_run_id),
     }
-    for name in ("recording_id", "fit_id", "reference_id", "rig_id", "worker_id", "campaign_id"):
+    for name in (
+        "recording_id",
+        "fit_id",
+        "reference_id",
+        "rig_id",
+        "worker_id",
+        "campaign_id",
+        "iteration_id",
+    ):
         values[name] = str(seeds.ids_for(name)[0])
     return template.format_map(values)
 
