@@ -37,7 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from benchmarks import mc_rigs  # noqa: E402
+from benchmarks import freq_response, mc_rigs  # noqa: E402
 from rig_worker.controllers.presets import PRESETS  # noqa: E402
 from rig_worker.plant.params import PlantParams  # noqa: E402
 from rig_worker.sim.session import simulate  # noqa: E402
@@ -136,43 +136,16 @@ def robustness(
 
 
 # ---- closed-loop frequency response -------------------------------------------------------------
-def _multisine(duration_s: float, freqs: np.ndarray, seed: int = 5) -> Any:
-    from roadlab_core.loop_rate import LOOP_RATE_HZ
-    from roadlab_core.signal.envelope import RigEnvelope
-    from roadlab_core.signal.reference import ShapingOptions, channel_pair, shape_reference
-    from roadlab_core.signal.sampled_displacement import SampledDisplacement
-
-    fs = 4 * LOOP_RATE_HZ
-    t = np.arange(0.0, duration_s, 1.0 / fs)
-    phases = np.random.default_rng(seed).uniform(0, 2 * np.pi, freqs.size)
-    amps = np.minimum(2e-4, 0.01 / (2 * np.pi * freqs))  # small signal: <= 0.2 mm, <= 10 mm/s per line
-    x = np.sum(amps[:, None] * np.sin(2 * np.pi * freqs[:, None] * t[None, :] + phases[:, None]), axis=0)
-    src = SampledDisplacement(t, x, 60.0)
-    shaped = shape_reference(*channel_pair(src, src), RigEnvelope(), ShapingOptions(fade_s=0.5))
-    return shaped.sample(LOOP_RATE_HZ)
-
-
 def frequency_response(controllers: tuple[str, ...], rig: PlantParams) -> dict[str, Any]:
     """x / x_ref per actuator at multisine lines 0.5-40 Hz (8 s window of whole periods after 1.5 s)."""
-    window_s, start_s = 8.0, 1.5
-    df = 1.0 / window_s
-    lines = np.unique(np.round(np.geomspace(0.5, 40.0, 28) / df)) * df
-    ref = _multisine(start_s + window_s + 1.0, lines)
+    sweep = freq_response.Sweep()
+    lines = sweep.lines_hz()
+    ref = freq_response.multisine(sweep)
     out: dict[str, Any] = {"freqs_hz": lines.tolist()}
     for c in controllers:
-        res = simulate(ref, rig, PRESETS[c], seed=11)
-        rec = res.recording
-        entry: dict[str, Any] = {"status": res.status}
-        if res.status == "completed":
-            k0 = int(round((start_s + 0.5) * 1000))
-            n = int(round(window_s * 1000))
-            bins = np.round(lines / df).astype(int)
-            h = []
-            for i in range(2):
-                xr = np.fft.rfft(rec.ref_x_m[k0 : k0 + n, i] - np.mean(rec.ref_x_m[k0 : k0 + n, i]))
-                xm = np.fft.rfft(rec.x_m[k0 : k0 + n, i] - np.mean(rec.x_m[k0 : k0 + n, i]))
-                h.append(xm[bins] / xr[bins])
-            hh = np.array(h)
+        status, hh = freq_response.measure(PRESETS[c], rig, sweep, ref)
+        entry: dict[str, Any] = {"status": status}
+        if hh is not None:
             mag = np.abs(hh)
             phase = np.degrees(np.unwrap(np.angle(hh), axis=1))
             entry.update(amplitude=mag.tolist(), phase_deg=phase.tolist())

@@ -16,14 +16,20 @@ Protocol (identical for each controller, issue 10):
   road and on a 1-30 Hz sine sweep); if one does not complete (limit cycle, trip, divergence) it scores STRESS_FAIL
   and the training runs are skipped. The margin is a constraint, not a cost: gains are chosen
   for it first, for RMSE second.
+- Response requirement (a constraint of the same kind, after the stress runs): the closed-loop
+  amplitude ratio |x / x_ref| over 0.5-40 Hz from a short small-signal multisine
+  (`freq_response`, RESPONSE_SWEEP: 4 s window, its own phases) stays <= +3 dB (1.41) on the
+  nominal rig (the x1.5 + one tick stress rigs' peaks are reported, not bounded);
+  a candidate above the bound scores RESPONSE_FAIL + the summed excess (graded, so the search
+  can walk out of it) and the training runs are skipped. Why those bounds: RESPONSE_PEAK_*.
 - Per case cost: relative RMSE (mean of front and rear) + U_WEIGHT x max(0, u_rms / u_ff -
   U_RATIO) (u_ff: the command a perfect velocity feed-forward needs on that true rig); a run
   that trips or goes unstable costs 10 + the fraction not done. Objective: (mean + max) / 2 over
   the 50 cases.
-- Optimiser: scipy differential_evolution over the listed gains (log10 where a gain spans
-  decades), seed 0, no polishing, started from the current preset (x0), population and
-  generations sized so every controller gets the same number of objective evaluations
-  (--budget). The result says which gains ended within 2 % (of the log range) of a search
+- Optimiser (the same for every controller): a bounded Nelder-Mead over the listed gains (log10
+  where a gain spans decades) started from the current preset (x0), first simplex steps
+  LOCAL_STEP of each range, at most --budget objective evaluations (`--method de`: scipy
+  differential_evolution, seed 0, no polishing, population and generations sized to the budget). The result says which gains ended within 2 % (of the log range) of a search
   bound: the bounds must not end on the optimum.
 
 Cost: one evaluation is 50 x 30 s = 1500 simulated seconds (2-5 s of wall time on the shared
@@ -35,6 +41,7 @@ Cost: one evaluation is 50 x 30 s = 1500 simulated seconds (2-5 s of wall time o
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -48,7 +55,7 @@ from scipy.optimize import differential_evolution, minimize
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import mc_rigs  # noqa: E402
+from benchmarks import freq_response, mc_rigs  # noqa: E402
 from rig_worker.controllers.presets import (  # noqa: E402
     ADAPTIVE,
     ADAPTIVE_EXTENDED,
@@ -115,7 +122,7 @@ SPACES: dict[str, tuple[ControllerSpec, tuple[Dim, ...]]] = {
             Dim("kd_v_s_m", 0.01, 30.0),
             Dim("kff_v_s_m", 8.0, 25.0, log=False),
             Dim("derivative_cutoff_hz", 20.0, 400.0),
-            Dim("kaff_v_s2_m", -0.1, 0.1, log=False),  # widened from +/-0.05: the optimum ended on it twice
+            Dim("kaff_v_s2_m", -0.4, 0.4, log=False),  # was +/-0.05, then +/-0.1: ended on both
             Dim("kdp_v_pa", 1e-9, 1e-5),
             Dim("dp_highpass_hz", 0.1, 20.0),
         ),
@@ -154,6 +161,19 @@ def training_set(n_rigs: int = N_RIGS, duration_s: float = TRAINING_S) -> list[t
     return [(refs[k % len(refs)], rig) for k, rig in enumerate(mc_rigs.training_rigs(n_rigs))]
 
 
+# Response requirement (a constraint like the stability one): closed-loop |x / x_ref| over 0.5-40 Hz on
+# the nominal rig from a short small-signal multisine (4 s window of whole periods, 0.25 Hz resolution,
+# its own phases: not the benchmark's 8 s one; the peak agrees with it within 3 %) stays <= +3 dB:
+# the flatness band in which a rig's bandwidth is specified (response within +/-3 dB) and the
+# classical resonance-peak limit M_r <= 1.4 of a well-damped servo (phase margin ~45 deg). The stress
+# rigs (x1.5 valve gain + one tick) are measured and reported, not bounded: there the velocity
+# feed-forward alone gives 1.5, every preset peaks 3.2-3.5 at 40 Hz, and +6 dB needed pid-dp
+# detuned to Kp 700 V/m, Kff 16 V s/m (probed 2026-12-18); their requirement stays completion.
+RESPONSE_REQUIRED = True
+RESPONSE_SWEEP = freq_response.Sweep(window_s=4.0, start_s=1.0, n_lines=20, seed=6)
+RESPONSE_PEAK_NOMINAL = 10 ** (3 / 20)  # 1.41
+RESPONSE_FAIL = 12.0  # + the excess: worse than any stable, flat candidate, better than an unstable one
+
 STRESS_SWEEP_HZ = (1.0, 30.0)  # log sweep of the corner stress runs
 STRESS_MODES_HZ = (None, 30.0, 100.0)  # wheel-pan mode of the stress rigs (None: the default rig's)
 
@@ -189,11 +209,57 @@ def case_cost(spec: ControllerSpec, ref: Any, rig: PlantParams) -> float:
     return 0.5 * (m["front"].relative_rmse + m["rear"].relative_rmse) + U_WEIGHT * excess
 
 
+def response_rigs() -> dict[str, tuple[PlantParams, float | None]]:
+    """(rig, bound on |x / x_ref| or None: reported only) of the response requirement: the nominal rig
+    at +3 dB; the x1.5 + one tick stress rig (pan mode 60, 30, 100 Hz) reported."""
+    rig = mc_rigs.stress_rig(mc_rigs.DIFFERENTIAL)
+    out: dict[str, tuple[PlantParams, float | None]] = {
+        "nominal": (mc_rigs.DIFFERENTIAL, RESPONSE_PEAK_NOMINAL)
+    }
+    for f in STRESS_MODES_HZ:
+        out[f"stress-{f or rig.structural_mode_hz:g}Hz"] = (
+            rig if f is None else replace(rig, structural_mode_hz=f),
+            None,
+        )
+    return out
+
+
+def response_excess(spec: ControllerSpec) -> tuple[float, float]:
+    """(unfinished fraction of the sweep runs, sum of the peaks' excess over their bounds) of the response
+    requirement: RESPONSE_SWEEP on each of `response_rigs()`."""
+    missed = excess = 0.0
+    for rig, bound in response_rigs().values():
+        if bound is None:
+            continue
+        status, h = freq_response.measure(spec, rig, RESPONSE_SWEEP, _response_ref(), seed=7)
+        if h is None:
+            missed += 1.0
+        else:
+            excess += max(0.0, freq_response.peak_ratio(h) - bound)
+    return missed, excess
+
+
+def response_peaks(spec: ControllerSpec) -> str:
+    """The response requirement's peaks, one 'rig peak/bound' per rig (for --measure and the report)."""
+    cells = []
+    for name, (rig, bound) in response_rigs().items():
+        status, h = freq_response.measure(spec, rig, RESPONSE_SWEEP, _response_ref(), seed=7)
+        peak = status if h is None else f"{freq_response.peak_ratio(h):.2f}"
+        cells.append(f"{name} {peak}" + ("" if bound is None else f" (<= {bound:.2f})"))
+    return ", ".join(cells)
+
+
+@functools.cache
+def _response_ref() -> Any:
+    return freq_response.multisine(RESPONSE_SWEEP)  # built once per process
+
+
 def score(
     spec: ControllerSpec, cases: list[tuple[Any, PlantParams]], stress: list[tuple[Any, PlantParams]]
 ) -> float:
-    """Robust objective: STRESS_FAIL (+ the unfinished fractions) if a stress rig does not complete, else
-    (mean + max) / 2 of the case costs."""
+    """Robust objective: STRESS_FAIL (+ the unfinished fractions) if a stress rig or a response sweep does
+    not complete, RESPONSE_FAIL + the excess if a response peak is above its bound, else (mean + max) / 2
+    of the case costs."""
     missed = 0.0
     for ref, rig in stress:
         res = simulate(ref, rig, spec, seed=7)
@@ -201,6 +267,12 @@ def score(
             missed += 1.0 - res.ticks_done / res.ticks_planned
     if missed > 0.0:
         return STRESS_FAIL + missed
+    if RESPONSE_REQUIRED:
+        missed, excess = response_excess(spec)
+        if missed > 0.0:
+            return STRESS_FAIL + missed
+        if excess > 0.0:
+            return RESPONSE_FAIL + excess
     costs = [case_cost(spec, ref, rig) for ref, rig in cases]
     c = [x if math.isfinite(x) else 20.0 for x in costs]
     return 0.5 * (float(np.mean(c)) + max(c))
@@ -258,6 +330,7 @@ def tune(
         "seconds": time.perf_counter() - t0,
         "method": method,
         "gains": {d.name: _gain(gains, d.name) for d in dims},
+        "response_peaks": response_peaks(tuned),
     }
 
 
@@ -310,9 +383,11 @@ def main() -> int:
     stress = stress_cases()
     if args.measure:
         for n in args.only.split(","):
+            spec = _with_start(SPACES[n][0], args.start or {})
             t0 = time.perf_counter()
-            j = score(_with_start(SPACES[n][0], args.start or {}), cases, stress)
+            j = score(spec, cases, stress)
             print(f"{n:<20} objective {j:.4f}  one evaluation {time.perf_counter() - t0:.1f} s")
+            print(f"{'':<20} response peaks: {response_peaks(spec)}")
         return 0
     results = []
     for n in args.only.split(","):
