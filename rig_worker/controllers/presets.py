@@ -67,14 +67,14 @@ PID_DP = ControllerSpec(
     name="pid-dp",
     kind="pid",
     pid=PidGains(
-        kp_v_m=2850.0,
-        ki_v_m_s=956.0,
-        kd_v_s_m=11.6,
-        kff_v_s_m=21.1,
-        derivative_cutoff_hz=187.0,
-        kaff_v_s2_m=0.1,  # on its search bound again (widened 0.05 -> 0.1): widen it at the next tuning
-        kdp_v_pa=4.34e-08,
-        dp_highpass_hz=2.57,
+        kp_v_m=1700.0,
+        ki_v_m_s=1150.0,
+        kd_v_s_m=9.05,
+        kff_v_s_m=18.6,
+        derivative_cutoff_hz=263.0,
+        kaff_v_s2_m=0.0736,  # inside its search bound (+/-0.4 now; it ended on 0.05 and on 0.1 before)
+        kdp_v_pa=8.30e-08,
+        dp_highpass_hz=3.72,
     ),
 )
 
