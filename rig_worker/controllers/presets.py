@@ -88,16 +88,16 @@ BACKSTEPPING = ControllerSpec(
     kind="backstepping",
     backstepping=replace(
         _PAPER_STRUCTURE,
-        k1_per_s=612.0,
-        k2_per_s=63.2,
-        k3_per_s=1290.0,
-        observer_hz=22.8,
-        mass_factor=4.72,
-        valve_tau_s=0.00389,
-        command_filter_hz=79.4,
-        bias_gamma=0.282,
+        k1_per_s=581.0,
+        k2_per_s=68.9,
+        k3_per_s=1100.0,
+        observer_hz=24.1,
+        mass_factor=4.91,
+        valve_tau_s=0.00392,
+        command_filter_hz=80.7,
+        bias_gamma=0.336,
         integral_per_s2=551.0,  # ~ 1 s integral time (set, not tuned)
-        pressure_filter_hz=16.4,  # low-pass on the fed-back load pressure: the wheel-pan mode's filter
+        pressure_filter_hz=16.2,  # low-pass on the fed-back load pressure: the wheel-pan mode's filter
     ),
 )
 
