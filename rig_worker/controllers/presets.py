@@ -4,10 +4,13 @@ Tuning method (the same for every tuned preset: `benchmarks/tune_controllers.py`
 Nelder-Mead search over the log of the listed gains, started from the previous preset (backstepping:
 from a hand-found stable point, adaptive: from the tuned backstepping gains), the same budget of
 objective evaluations per controller (TUNING_BUDGET), on the Monte-Carlo protocol of issue 10: 50
-random training rigs drawn from the documented ranges (benchmarks/mc_rigs.py), 30 s (backstepping,
-pid-dp; 15 s for the others) on one of 4 training roads each, stress rigs that must complete first
+random training rigs drawn from the documented ranges (benchmarks/mc_rigs.py), 30 s (pid, pid-dp,
+backstepping; 15 s for adaptive) on one of 4 training roads each, stress rigs that must complete first
 (valve gain x1.5, one extra tick of delay, wheel-pan mode 60, 30 and 100 Hz; and the slow corner of
-the documented ranges on soft and stiff hydraulics, mc_rigs.corner_rigs), objective (mean + worst) / 2 of relative RMSE plus a u_rms penalty (10+ for a trip).
+the documented ranges on soft and stiff hydraulics, mc_rigs.corner_rigs), then the response
+requirement (closed-loop |x / x_ref| <= +3 dB over 0.5-40 Hz on the nominal rig; pid, pid-dp,
+backstepping: adaptive met it untuned, 1.03), objective (mean + worst) / 2 of relative RMSE plus a
+u_rms penalty (10+ for a trip).
 Held-out rigs and roads and the ../shared/data files are never used. Values are the optimiser's
 output rounded to 3 significant digits (TUNED_ON records the run).
 
@@ -19,11 +22,11 @@ Presets:
   adaptive-identified  the same law fed by the identifier's estimates, Eq. 16 adapting
                      corrections of them (tuned separately; tracks worse, see docs/simulation.md)
   backstepping       the same law with adaptation of f1..f3 off, with integral action, the
-                     valve-offset adaptation and a 16.4 Hz low-pass on the load pressure it feeds
-                     back (the wheel-pan mode); the DEFAULT of `roadlab simulate` and the server:
-                     no limit cycle on 360 held-out cases, gain margin x3.7 on the default rig;
-                     since the 2026-12-18 re-tune pid-dp tracks better on held-out rigs (-33 %
-                     median RMSE) and should become the default (docs/simulation.md)
+                     valve-offset adaptation and a 16.2 Hz low-pass on the load pressure it feeds
+                     back (the wheel-pan mode); the DEFAULT of `roadlab simulate` and the server
+                     by the issue's rule: since the re-tune with the response requirement the best
+                     median RMSE on the fresh held-out rigs 40-59 (0.203 mm, pid-dp 0.229), no
+                     limit cycle or trip on any held-out case (docs/simulation.md)
   adaptive-extended  + extended-state observer (velocity and load force), load compensation,
                      desired-trajectory flow compensation and valve-lag compensation
   pid                PID with velocity feed-forward, the plain baseline (the default until the
@@ -46,20 +49,23 @@ TUNED_ON = (
     "adaptive 6.38 -> 0.151, pid 0.115 -> 0.105, pid-dp 0.108 -> 0.0836 (adaptive-identified, "
     "adaptive-extended and paper-gains not re-tuned: tuned on the double-rod rig); 2026-12-18 with the "
     "slow-corner stress rigs and --duration 30: backstepping 0.1008 -> 0.0881 (from k2 55), pid-dp 0.0862 -> "
-    "0.0645 (from Kp 2800, corners on the road only); pid and adaptive not re-tuned"
+    "0.0645 (from Kp 2800, corners on the road only); 2026-12-18 with the response requirement too, "
+    "--duration 30, from the previous presets (all three failed it): pid-dp 12.38 -> 0.1004, "
+    "backstepping 12.42 -> 0.0974, pid 23.40 (failed the slow corners) -> 0.1215; adaptive not re-tuned"
 )
-# no limit cycle on the held-out rigs and the largest margin; pid-dp tracks better since 2026-12-18 (docs/simulation.md)
+# the issue's rule: the preset that wins on held-out rigs among those with no limit cycle or trip there that
+# meet the stability requirement (fresh rigs 40-59, 2026-12-18: docs/simulation.md)
 DEFAULT = "backstepping"
 
 PID = ControllerSpec(
     name="pid",
     kind="pid",
     pid=PidGains(
-        kp_v_m=3400.0,
-        ki_v_m_s=1650.0,
-        kd_v_s_m=12.4,
-        kff_v_s_m=20.7,
-        derivative_cutoff_hz=223.0,
+        kp_v_m=1000.0,
+        ki_v_m_s=1070.0,
+        kd_v_s_m=15.2,
+        kff_v_s_m=22.1,
+        derivative_cutoff_hz=400.0,  # on its upper search bound (0.8 x Nyquist): in effect unfiltered
     ),
 )
 

@@ -27,8 +27,8 @@ class ControllerSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    # no limit cycle on the held-out rigs and the largest margin (pid-dp tracks better since the
-    # 2026-12-18 re-tune and should become the default): docs/simulation.md, benchmarks/robustness.py
+    # = rig_worker presets.DEFAULT, by the rule: the best on the fresh held-out rigs among presets
+    # with no limit cycle or trip there and the stability margin (docs/simulation.md, benchmarks/robustness.py)
     kind: ControllerKind = "backstepping"
     gains: dict[str, float] = Field(default_factory=dict)
 

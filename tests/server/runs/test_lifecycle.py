@@ -178,8 +178,8 @@ def test_list_filters_and_pagination(client) -> None:
 
 
 def test_default_controller_is_the_worker_default_and_pid_dp_is_a_choice(client) -> None:
-    # the server's default is the worker's presets.DEFAULT (backstepping: no limit cycle on the held-out
-    # rigs and the largest margin, benchmarks/robustness.py); pid-dp is the industrial baseline
+    # the server's default is the worker's presets.DEFAULT (backstepping: the best on the fresh held-out
+    # rigs with no limit cycle there, benchmarks/robustness.py); pid-dp is the industrial baseline
     from rig_worker.controllers.presets import DEFAULT
 
     lab = Lab(client)

@@ -7,7 +7,7 @@ import {actionButton, duration, el, errorBox, eventText, field, form, input, lin
 import {linePlot} from "../plots.js";
 import {health} from "../app-state.js";
 
-const PRESETS = [["backstepping", "backstepping (default: no limit cycle on held-out rigs, largest margin)"], ["pid", "PID + FF"], ["pid-dp", "PID + FF + delta-P"], ["adaptive", "adaptive (paper Eq. 16)"]];
+const PRESETS = [["backstepping", "backstepping (default: best on held-out rigs, no limit cycle there)"], ["pid", "PID + FF"], ["pid-dp", "PID + FF + delta-P"], ["adaptive", "adaptive (paper Eq. 16)"]];
 const ACTIVE = ["queued", "claimed", "running"];
 
 export async function showRigs(view) {
