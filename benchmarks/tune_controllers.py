@@ -29,11 +29,13 @@ Protocol (identical for each controller, issue 10):
 - Optimiser (the same for every controller): a bounded Nelder-Mead over the listed gains (log10
   where a gain spans decades) started from the current preset (x0), first simplex steps
   LOCAL_STEP of each range, at most --budget objective evaluations (`--method de`: scipy
-  differential_evolution, seed 0, no polishing, population and generations sized to the budget). The result says which gains ended within 2 % (of the log range) of a search
-  bound: the bounds must not end on the optimum.
+  differential_evolution, seed 0, no polishing, population and generations sized to the budget).
+  The result says which gains ended within 2 % (of the log range) of a search bound: the bounds
+  must not end on the optimum.
 
-Cost: one evaluation is 50 x 30 s = 1500 simulated seconds (2-5 s of wall time on the shared
-2-core machine); measure with --measure.
+Cost: one evaluation is 50 x 30 s = 1500 simulated seconds, 20-27 s of wall time for the fixed laws
+and 41 s for adaptive on the shared 2-core machine at load 8-12 (2026-12-18; a candidate that fails a
+stress run or the response bound costs 1-2 s); measure with --measure.
 
     nice -n 10 .venv/bin/python benchmarks/tune_controllers.py [--budget 60] [--only pid,pid-dp,...] [--json]
 """
