@@ -163,7 +163,7 @@ class StopRules:
             if self.damage_tolerance is not None:
                 ratio = s.damage_ratio.get(k_key(self.damage_k))
                 if ratio is None or not abs(ratio - 1) <= self.damage_tolerance:
-                    out.append(f"{s.name} damage ratio {ratio}")
+                    out.append(f"{s.name} damage ratio {'none' if ratio is None else f'{ratio:.3f}'}")
         return out
 
 

@@ -69,7 +69,7 @@ def create(session: Session, body: IterationCreate, actor: Principal) -> Iterati
     """Store the iteration and queue its first step (the target read, the probe run queued)."""
     _check(session, body, actor)
     row = DriveIteration(
-        name=body.name or f"{', '.join(body.channels.values())} of recording {body.recording_id}",
+        name=(body.name or f"{', '.join(body.channels.values())} of recording {body.recording_id}")[:200],
         rig_id=body.rig_id,
         recording_id=body.recording_id,
         channel_map=dict(body.channels),

@@ -337,15 +337,23 @@ def drive_reference(
         table = DisplacementTable(np.asarray(t_s, dtype=float), np.asarray(x_m, dtype=float))
     except ValueError as exc:
         raise BadInput(f"the drive is not a displacement table: {exc}") from None
-    return _table_reference(
-        table, env, ShapingFields.model_validate({"fade_s": fade_s}), name=name, bandwidth_hz=bandwidth_hz
-    )
+    # its damage is counted when first asked for (GET /api/references/{id}/damage): most drives are
+    # steps on the way, and counting them cost each step ~5 s on a loaded 2-core machine
+    shaping = ShapingFields.model_validate({"fade_s": fade_s})
+    return _table_reference(table, env, shaping, name=name, bandwidth_hz=bandwidth_hz, count_damage=False)
 
 
 def _table_reference(
-    table: DisplacementTable, env: RigEnvelope, shaping: ShapingFields, *, name: str, bandwidth_hz: float
+    table: DisplacementTable,
+    env: RigEnvelope,
+    shaping: ShapingFields,
+    *,
+    name: str,
+    bandwidth_hz: float,
+    count_damage: bool = True,
 ) -> RigReference:
-    """The row of a displacement-table reference (shaped; its damage counted), not yet added."""
+    """The row of a displacement-table reference (shaped; its damage counted unless `count_damage` is
+    False: then on its first damage read, as for references made before damage was stored), not yet added."""
     f, r = table.sources(bandwidth_hz)
     shaped, options, npz = _shape(ActuatorSource(f), ActuatorSource(r), env, shaping)
     row = RigReference(
@@ -363,7 +371,8 @@ def _table_reference(
         bandwidth_hz=float(bandwidth_hz) if npz is None else DEFAULT_BANDWIDTH_HZ,
         samples_npz=_table_npz(table) if npz is None else npz,
     )
-    row.damage = _damage(row, shaped)  # (a job's process: tables are shaped in jobs only)
+    if count_damage:  # (a job's process: tables are shaped in jobs only)
+        row.damage = _damage(row, shaped)
     return row
 
 

@@ -86,6 +86,7 @@ def test_demo_pages_render_live_data(demo: tuple[str, str]) -> None:
         "#runs": ["completed"],
         "#campaigns": ["Demo durability campaign", "Fatigue damage", "done / plan k=5", "<canvas"],
         "#recording/2": ["range-mean matrix", "stored with the record"],
+        "#iterations": ["New drive iteration", "Front axle target", "az_front", "no drive iterations yet"],
     }
     with browser_page("web-ui") as page:
         page.goto(f"{url}/#runs")

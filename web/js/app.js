@@ -10,6 +10,7 @@ import {showFit, showFits} from "./pages/fits.js";
 import {showReference, showReferenceBuilder, showReferences} from "./pages/references.js";
 import {showRigs, showRun, showRunBuilder, showRuns} from "./pages/runs.js";
 import {showCampaigns} from "./pages/campaigns.js";
+import {showIteration, showIterations} from "./pages/iterations.js";
 import {showAudit} from "./pages/audit.js";
 
 const view = document.getElementById("view");
@@ -23,6 +24,7 @@ const PAGES = {
   "reference-new": [showReferenceBuilder, "references", 0],
   rigs: [showRigs, "rigs", 5], runs: [showRuns, "runs", 3], run: [showRun, "runs", 1], "run-new": [showRunBuilder, "runs", 0],
   campaigns: [showCampaigns, "campaigns", 4],
+  iterations: [showIterations, "iterations", 0], iteration: [showIteration, "iterations", 2],
   audit: [showAudit, "audit", 0],
 };
 

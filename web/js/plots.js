@@ -39,7 +39,7 @@ const logAxis = {
 
 /**
  * linePlot({x, series: [{label, y, color, dash, width}], xLabel, yLabel, title, logX, logY,
- *           limits: [{value, label}], height, points})
+ *           limits: [{value, label}], height, points, integerX})
  * All series share x. Returns a <figure> holding the chart.
  */
 export function linePlot(o) {
@@ -88,7 +88,8 @@ export function linePlot(o) {
       y: {distr: o.logY ? 3 : 1, ...(o.yRange ? {range: o.yRange} : {})},
     },
     axes: [
-      {label: o.xLabel, labelSize: 18, stroke: "#444", grid: {stroke: "#e3e7ec"}},
+      {label: o.xLabel, labelSize: 18, stroke: "#444", grid: {stroke: "#e3e7ec"},
+        ...(o.integerX ? {incrs: [1, 2, 5, 10, 20, 50, 100]} : {})},  // e.g. iteration counts: no 0.5 ticks
       {label: o.yLabel, labelSize: 18, size: 70, space: 22, stroke: "#444",  // 3+ labels on short plots
         grid: {stroke: "#e3e7ec", ...(o.logY ? {filter: logAxis.filter} : {})},
         ...(o.logY ? {...logAxis, ticks: {filter: logAxis.filter}} : {})},
