@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rig_worker.plant.model import _rk4_tick, _spool_target, plant_constants
+from rig_worker.plant.model import _null_drift, _rk4_tick, _spool_target, plant_constants
 from rig_worker.plant.sensors import _measure
 
 N_SUB = 4  # RK4 sub-steps per cycle, as the simulated rig (rig_worker.sim.session.DEFAULT_SUBSTEPS)
@@ -35,6 +35,9 @@ def _cycle(
     # emulator keeps no plant-side I/O state (rig_worker.plant.model.IO_*); all default to 0
     _measure(y, ytmp.reshape((ytmp.size, 1)), 0.0, dt, p, alpha, pfilt, noise, meas)
     c = plant_constants(p)
-    umax = c.valve.output_max_v
-    target = (_spool_target(u_applied[0] / umax, t, c.valve), _spool_target(u_applied[1] / umax, t, c.valve))
+    umax, drift = c.valve.output_max_v, _null_drift(t, c.valve)
+    target = (
+        _spool_target(u_applied[0] / umax, drift, c.valve),
+        _spool_target(u_applied[1] / umax, drift, c.valve),
+    )
     _rk4_tick(y, target, c, dt, N_SUB, k, ytmp)

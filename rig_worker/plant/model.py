@@ -515,13 +515,19 @@ def _rhs(y: np.ndarray, spool_target: tuple[float, float], c: PlantConstants, dy
 
 
 @njit(cache=True, inline="always")
-def _spool_target(opening: float, t: float, v: ValveConstants) -> float:
+def _null_drift(t: float, v: ValveConstants) -> float:
+    """The slow drift of the valve's null at time t [s], drift sin(2 pi t / period) [1] (0 without drift)."""
+    return v.null_drift * np.sin(v.null_drift_w * t) if v.null_drift != 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def _spool_target(opening: float, drift: float, v: ValveConstants) -> float:
     """The spool position the pilot stage drives to for the commanded opening (fraction, after the
-    input stage) at time t [s]: plus the hydraulic null bias and its slow drift
-    bias + drift sin(2 pi t / period); the spool cannot travel beyond full opening (+/-1)."""
+    input stage) with the null drift `_null_drift` of this tick: plus the hydraulic null bias and
+    that drift; the spool cannot travel beyond full opening (+/-1)."""
     target = opening + v.null_bias
     if v.null_drift != 0.0:
-        target += v.null_drift * np.sin(v.null_drift_w * t)
+        target += drift
     return min(max(target, -1.0), 1.0)
 
 
@@ -570,6 +576,7 @@ def _plant_tick(
     s0 = _valve_input(applied[0], io, 0, v)
     s1 = _valve_input(applied[1], io, 1, v)
     f = v.delay_fraction
+    drift = _null_drift(t, v)  # one sine per tick: both valves and both segments see the same t
     # one call site of the (inlined) integrator: segment 0 holds last tick's target for f dt,
     # segment 1 the new one for the rest of the tick
     for segment in range(2):
@@ -581,7 +588,7 @@ def _plant_tick(
         else:
             a, b, span = s0, s1, (1.0 - f) * dt
             n = n_sub if f <= 0.0 else max(1, int(np.ceil((1.0 - f) * n_sub - 1e-9)))
-        _rk4_tick(y, (_spool_target(a, t, v), _spool_target(b, t, v)), c, span, n, k, ytmp)
+        _rk4_tick(y, (_spool_target(a, drift, v), _spool_target(b, drift, v)), c, span, n, k, ytmp)
     io[IO_TARGET, 0] = s0
     io[IO_TARGET, 1] = s1
 
@@ -638,16 +645,17 @@ def _rk4_tick(
     rate = c.valve.spool_rate_limit
     k1, k2, k3, k4 = k[0], k[1], k[2], k[3]
     for _ in range(n_sub):
-        _rhs(y, target, c, k1)
+        # the four stages share one (inlined) copy of the RHS: a quarter of the compiled code (compile
+        # time) for the same operations; stage s evaluates at y + w_s k_(s-1), w = 0, h/2, h/2, h
         for j in range(Y_SIZE):
-            ytmp[j] = y[j] + half_h * k1[j]
-        _rhs(ytmp, target, c, k2)
-        for j in range(Y_SIZE):
-            ytmp[j] = y[j] + half_h * k2[j]
-        _rhs(ytmp, target, c, k3)
-        for j in range(Y_SIZE):
-            ytmp[j] = y[j] + h * k3[j]
-        _rhs(ytmp, target, c, k4)
+            ytmp[j] = y[j]
+        for stage in range(4):
+            ks = k[stage]
+            _rhs(ytmp, target, c, ks)
+            if stage < 3:
+                w = h if stage == 2 else half_h
+                for j in range(Y_SIZE):
+                    ytmp[j] = y[j] + w * ks[j]
         for j in range(Y_SIZE):
             y[j] += sixth_h * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         for o in (0, 6):
@@ -661,8 +669,10 @@ def _rk4_tick(
 def _rhs_from_vector(y: np.ndarray, u_v: np.ndarray, p: np.ndarray, t: float, dy: np.ndarray) -> None:
     """`_rhs` for valve commands u_v (2,) [V] at time t [s] and the parameter vector p (P_SIZE,)."""
     c = plant_constants(p)
-    umax = c.valve.output_max_v
-    _rhs(y, (_spool_target(u_v[0] / umax, t, c.valve), _spool_target(u_v[1] / umax, t, c.valve)), c, dy)
+    umax, drift = c.valve.output_max_v, _null_drift(t, c.valve)
+    _rhs(
+        y, (_spool_target(u_v[0] / umax, drift, c.valve), _spool_target(u_v[1] / umax, drift, c.valve)), c, dy
+    )
 
 
 @njit(cache=True)
