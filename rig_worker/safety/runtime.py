@@ -315,7 +315,9 @@ def _fade_gain(s: float) -> tuple[float, float, float, float]:
     return g, g1, g2, g3
 
 
-@njit(cache=True)
+# inlined: called with literal codes, flags and channels, numba would compile (and cache) one copy per
+# combination (13 in the supervisor) instead of splicing these few lines into their callers
+@njit(cache=True, inline="always")
 def _latch(
     state: np.ndarray, code: int, actuator: int, t: float, value: float, fade: bool, channel: int
 ) -> None:
