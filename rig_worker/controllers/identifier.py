@@ -230,9 +230,13 @@ def identifier_step(p: np.ndarray, s: np.ndarray, x_m: float, pl_m: float, u_pre
     if trace > p[ID_PMAX]:
         mu = 1.0  # no forgetting while the covariance is at its bound (no wind-up when idle)
     den += mu
+    # P stays exactly symmetric (it starts diagonal, and pphi_r pphi_c = pphi_c pphi_r in floating
+    # point): the upper triangle is computed, the lower one mirrors it (the same bits, 6 of 9 divisions)
     for r in range(3):
-        for c in range(3):
-            s[IDS_P + 3 * r + c] = (s[IDS_P + 3 * r + c] - pphi[r] * pphi[c] / den) / mu
+        for c in range(r, 3):
+            v = (s[IDS_P + 3 * r + c] - pphi[r] * pphi[c] / den) / mu
+            s[IDS_P + 3 * r + c] = v
+            s[IDS_P + 3 * c + r] = v
     for j in range(3):
         th = s[CS_THETA + j] + pphi[j] / den * err
         s[CS_THETA + j] = min(max(th, p[BS_LO + j]), p[BS_HI + j])
