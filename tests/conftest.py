@@ -209,11 +209,22 @@ def _postgres_template() -> Iterator[str]:
 
 
 @pytest.fixture
-def migrated_sqlite_url(sqlite_url: str, _sqlite_template: Path) -> str:
+def migrated_sqlite_url(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, _sqlite_template: Path
+) -> Iterator[str]:
     import shutil
 
-    shutil.copyfile(_sqlite_template, sqlite_url.removeprefix("sqlite:///"))
-    return sqlite_url
+    from server.config import get_settings
+
+    # copied BEFORE the settings name it: a background loop of a module's running app (the fuzzer's
+    # lease reaper) that reads the settings must not open, and so create, an empty database first
+    # (its WAL then hides the copied tables: "no such table: users", seen once)
+    path = tmp_path / "roadlab-test.sqlite3"
+    shutil.copyfile(_sqlite_template, path)
+    url = f"sqlite:///{path}"
+    _configure(monkeypatch, url, tmp_path)
+    yield url
+    get_settings.cache_clear()
 
 
 @pytest.fixture
