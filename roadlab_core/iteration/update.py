@@ -49,19 +49,19 @@ class DriveLimits:
         if self.max_abs is not None:
             peak = float(np.max(np.abs(drive)))
             if peak > self.max_abs:
-                return f"drive {peak:.4g} > {self.max_abs:.4g}"
+                return f"drive {peak:.4g} m > {self.max_abs:.4g} m"
         if self.max_velocity is None and self.max_acceleration is None:
             return None
         v = np.gradient(drive, 1.0 / rate_hz, axis=0)
         if self.max_velocity is not None:
             peak = float(np.max(np.abs(v)))
             if peak > self.max_velocity:
-                return f"velocity {peak:.4g} > {self.max_velocity:.4g}"
+                return f"velocity {peak:.4g} m/s > {self.max_velocity:.4g} m/s"
         if self.max_acceleration is not None:
             a = np.gradient(v, 1.0 / rate_hz, axis=0)
             peak = float(np.max(np.abs(a)))
             if peak > self.max_acceleration:
-                return f"acceleration {peak:.4g} > {self.max_acceleration:.4g}"
+                return f"acceleration {peak:.4g} m/s^2 > {self.max_acceleration:.4g} m/s^2"
         return None
 
 

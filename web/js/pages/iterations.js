@@ -105,6 +105,13 @@ export async function showIteration(view, id) {
   } else {
     parts.push(el("p", {class: it.state === "completed" ? "" : "warning"}, `${it.state === "completed" ? "Converged" : "Ended"}: ${it.stop_reason ?? it.message}`,
       it.unmet?.length ? ` (not met: ${it.unmet.join("; ")})` : ""));
+    // an update shortened to (almost) nothing by the rig's limits is why an iteration stalls: say so
+    const last = (it.steps || []).filter(s => s.kind === "drive").at(-1);
+    if (it.state !== "completed" && last?.limited_by && last.gain < 0.5) {
+      parts.push(el("p", {class: "warning"}, `The last update was held back by the rig's limits (${last.limited_by}): `,
+        "the target asks for more than this rig can do within its limits share. Lower the target (a shorter or gentler section), ",
+        "raise the limits share, or use a rig with more capacity."));
+    }
     if (it.final_reference_id) {
       parts.push(el("p", {}, "Final drive (the best iteration, ", `${it.best_index === 0 ? "the first drive" : "update " + it.best_index}): reference `,
         link("reference/" + it.final_reference_id, "#" + it.final_reference_id), " · ", link("run-new/" + it.final_reference_id, "run it"),
@@ -134,7 +141,7 @@ function scoresTable(it) {
     ["iteration", r => stepLabel(r.st)], ["channel", r => r.ch.name], ["rel. RMS error", r => pctOrDash(r.ch.rms_error)],
     ["RMS ratio", r => num(r.ch.rms_ratio, 3)], ["TRAC", r => num(r.ch.trac, 4)], ["damage ratio k=5", r => num(dmg(r.ch), 3)],
     ["peak error", r => pctOrDash(r.ch.peak_error)], ["Sprague-Geers C", r => num(r.ch.sprague_geers?.C, 3)],
-    ["gain", r => (r.ch.name === r.st.scores[0].name ? num(r.st.gain, 3) + (r.st.limited_by ? ` (${r.st.limited_by})` : "") : "")]],
+    ["gain", r => (r.ch.name === r.st.scores[0].name ? (r.st.gain < 1e-3 ? "0" : num(r.st.gain, 3)) + (r.st.limited_by ? ` (${r.st.limited_by})` : "") : "")]],
   {empty: "no scored iteration yet", cls: "scores"}));
 }
 
