@@ -132,7 +132,10 @@ def test_deliberately_unstable_gain_in_the_compiled_loop_ends_unstable_and_fades
     road, actuator: int
 ) -> None:
     session = SimulatedRigSession(road, PlantParams(double_rod=False), PRESETS["pid"], seed=3)
-    session._cparams[actuator, L.PID_KP] *= 3.0  # this actuator only: far beyond its stability margin
+    # this actuator's feedback gains (Kp, Ki, Kd) x3, far beyond the preset's loop-gain margin (x2.38 in
+    # valve gain, docs/simulation.md); Kp alone x5 stays stable: the derivative term dominates at the crossover
+    for gain in (L.PID_KP, L.PID_KI, L.PID_KD):
+        session._cparams[actuator, gain] *= 3.0
     while not session.finished:
         session.advance(500)
     res = session.result()
