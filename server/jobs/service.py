@@ -82,20 +82,7 @@ def submit(
             path.write_bytes(input_bytes)
         input_path = str(path.resolve())
     with new_session() as session:
-        job = Job(
-            kind=kind,
-            state="queued",
-            progress=0.0,
-            message="queued",
-            params=params,
-            input_path=input_path,
-            attempts=0,
-            cancel_requested=False,
-            created_by=created_by,
-            created_at=utcnow(),
-        )
-        session.add(job)
-        session.flush()
+        job = queue_in(session, kind, params, created_by=created_by, input_path=input_path)
         if actor is not None:  # uploads (reference tables), fits and references start as jobs
             size = Path(input_path).stat().st_size if input_path else 0
             detail = {"kind": kind, "filename": params.get("filename"), "bytes": size}
@@ -105,7 +92,14 @@ def submit(
     return job
 
 
-def queue_in(session: Session, kind: str, params: dict[str, Any], *, created_by: str | None = None) -> Job:
+def queue_in(
+    session: Session,
+    kind: str,
+    params: dict[str, Any],
+    *,
+    created_by: str | None = None,
+    input_path: str | None = None,
+) -> Job:
     """Queue a job inside the caller's transaction (flushed, not committed): it runs once that commits
     (the dispatcher looks every POLL_S; `wake` after the commit is quicker). For work that follows a
     change in the same transaction, e.g. the next step of a drive iteration after a run's result."""
@@ -115,7 +109,7 @@ def queue_in(session: Session, kind: str, params: dict[str, Any], *, created_by:
         progress=0.0,
         message="queued",
         params=params,
-        input_path=None,
+        input_path=input_path,
         attempts=0,
         cancel_requested=False,
         created_by=created_by,
