@@ -138,8 +138,8 @@ def _as_channels(name: str, value: ArrayLike) -> NDArray[np.float64]:
     return arr
 
 
-def _from_spectra(
-    freq: NDArray[np.float64],
+def frf_from_spectra(
+    frequency_hz: NDArray[np.float64],
     gxx: NDArray[np.complex128],
     gyx: NDArray[np.complex128],
     gyy: NDArray[np.float64],
@@ -147,6 +147,7 @@ def _from_spectra(
     segment_length: int,
     rate_hz: float,
 ) -> FrfEstimate:
+    """H1 and coherence of spectral matrices (Welch averages, or stored ones kept between runs)."""
     f, p, m = gyx.shape
     h = np.zeros((f, p, m), dtype=complex)
     coherence = np.zeros((f, p))
@@ -159,7 +160,7 @@ def _from_spectra(
         with np.errstate(divide="ignore", invalid="ignore"):
             coherence[ok] = np.nan_to_num(explained / gyy[ok])
     return FrfEstimate(
-        frequency_hz=freq,
+        frequency_hz=frequency_hz,
         h=h,
         coherence=np.clip(coherence, 0.0, 1.0),
         gxx=gxx,
@@ -212,7 +213,7 @@ def estimate_frf(
     gxx = np.moveaxis(sxx, -1, 0).reshape(freq.size, m, m)
     gyx = np.moveaxis(syx, -1, 0)
     gyy = np.moveaxis(syy, -1, 0)
-    return _from_spectra(freq, gxx, gyx, np.asarray(gyy, dtype=float), n_avg, nperseg, rate_hz)
+    return frf_from_spectra(freq, gxx, gyx, np.asarray(gyy, dtype=float), n_avg, nperseg, rate_hz)
 
 
 def merge_frf(estimates: list[FrfEstimate]) -> FrfEstimate:
@@ -232,17 +233,4 @@ def merge_frf(estimates: list[FrfEstimate]) -> FrfEstimate:
     gxx = sum(wi * e.gxx for wi, e in zip(w, estimates, strict=True))
     gyx = sum(wi * e.gyx for wi, e in zip(w, estimates, strict=True))
     gyy = sum(wi * e.gyy for wi, e in zip(w, estimates, strict=True))
-    return _from_spectra(first.frequency_hz, gxx, gyx, gyy, n, first.segment_length, first.rate_hz)  # type: ignore[arg-type]
-
-
-def frf_from_spectra(
-    frequency_hz: NDArray[np.float64],
-    gxx: NDArray[np.complex128],
-    gyx: NDArray[np.complex128],
-    gyy: NDArray[np.float64],
-    n_averages: int,
-    segment_length: int,
-    rate_hz: float,
-) -> FrfEstimate:
-    """The estimate of stored spectral matrices (e.g. an FRF kept between runs): H1 and coherence from them."""
-    return _from_spectra(frequency_hz, gxx, gyx, gyy, n_averages, segment_length, rate_hz)
+    return frf_from_spectra(first.frequency_hz, gxx, gyx, gyy, n, first.segment_length, first.rate_hz)  # type: ignore[arg-type]
